@@ -27,6 +27,7 @@ from app.gait import GaitPlan
 from app.physics import PhysicsResult, SimulationJob, SimulationSettings, start_simulation
 from app.robot import Robot
 from app.session import Session, SessionChange
+from app.ui.frame_poses import send_orientations, send_positions
 from app.ui.scene import FastViserUrdf
 
 STALE_TEXT = "stale: the gait changed since this run"
@@ -241,13 +242,12 @@ class GhostRobot:
         self.urdf = FastViserUrdf(
             server, robot.urdf_path, root_node_name=GHOST_ROOT, mesh_color_override=GHOST_COLOR
         )
-        order = list(self.urdf.get_actuated_joint_names())
-        self._cfg_index = np.array([order.index(name) for name in robot.joint_names])
-        self._cfg = np.empty(len(order))
+        self._cfg_index = self.urdf.cfg_index(robot.joint_names)
+        self._cfg = np.empty(len(self._cfg_index))
 
     def set_pose(self, body_m: np.ndarray, quat_wxyz: np.ndarray, angles_rad: np.ndarray) -> None:
-        self.frame.position = body_m + GHOST_OFFSET_M
-        self.frame.wxyz = quat_wxyz
+        send_positions([self.frame], body_m + GHOST_OFFSET_M)
+        send_orientations([self.frame], quat_wxyz)
         self._cfg[self._cfg_index] = angles_rad.reshape(-1)
         self.urdf.update_cfg(self._cfg)
 

@@ -22,6 +22,7 @@ from app.servo.calibration import JOINT_NAMES, CalibrationError, PlanRefusedErro
 from app.servo.controller import BACKEND_KINDS, DEFAULT_BAUD
 from app.servo.streamer import StreamError, StreamState
 from app.session import Session
+from app.ui.frame_poses import send_positions
 from app.ui.scene import FastViserUrdf
 
 BAUD_RATES = ("9600", "38400", "57600", "115200", "230400")
@@ -265,9 +266,7 @@ class RobotPanel:
         self.ghost_base.visible = pose is not None
         if pose is None:
             return
-        self.ghost_base.position = tuple(
-            float(v) for v in planned_base_position + SIM_GHOST_OFFSET_M
-        )
+        send_positions([self.ghost_base], planned_base_position + SIM_GHOST_OFFSET_M)
         cfg = np.empty(12)
         cfg[self._cfg_index] = np.asarray(pose.angles_rad).reshape(12)
         self.ghost.update_cfg(cfg)

@@ -17,6 +17,7 @@ from viser.extras import ViserUrdf
 from app.gait import GaitParams, pose_at
 from app.kinematics import leg_chain_points
 from app.robot import LEGS, Robot
+from app.ui.frame_poses import send_orientations, send_positions
 
 LEG_COLORS = np.array(
     [[31, 119, 180], [255, 127, 14], [44, 160, 44], [148, 103, 189]], dtype=np.uint8
@@ -70,6 +71,7 @@ class FastViserUrdf(ViserUrdf):
             self._actuated.append((by_name[name], origin_wxyz, axis / np.linalg.norm(axis)))
         self._origin_wxyz = np.array([o for _, o, _ in self._actuated])  # (n, 4)
         self._axes = np.array([a for _, _, a in self._actuated])  # (n, 3)
+        self._frames = [frame for frame, _, _ in self._actuated]
         super().update_cfg(np.zeros(len(names)))  # positions and fixed joints, once
 
     def cfg_index(self, joint_names: list[str]) -> np.ndarray:
@@ -89,8 +91,7 @@ class FastViserUrdf(ViserUrdf):
             ],
             axis=1,
         )
-        for (frame, _, _), q in zip(self._actuated, wxyz, strict=True):
-            frame.wxyz = q
+        send_orientations(self._frames, wxyz)
 
 
 class RobotScene:
@@ -169,13 +170,12 @@ class RobotScene:
 
     def set_pose(self, pose: ScenePose, treadmill: bool) -> None:
         """Move the robot: body position, the 12 joint angles, contacts and the support line."""
-        body = pose.body_world_m
+        body = np.asarray(pose.body_world_m, dtype=float)
         if treadmill:
-            self.world.position = (-float(body[0]), -float(body[1]), 0.0)
-            self.base.position = (0.0, 0.0, float(body[2]))
+            world, base = np.array([-body[0], -body[1], 0.0]), np.array([0.0, 0.0, body[2]])
         else:
-            self.world.position = (0.0, 0.0, 0.0)
-            self.base.position = tuple(float(v) for v in body)
+            world, base = np.zeros(3), body
+        send_positions([self.world, self.base], np.stack((world, base)))
         cfg = np.empty(12)
         cfg[self._cfg_index] = pose.joint_angles_rad.reshape(12)
         self.urdf.update_cfg(cfg)
