@@ -169,6 +169,13 @@ def _add_serve(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="let browsers on other machines connect a real serial servo controller",
     )
+    parser.add_argument(
+        "--realtime",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="run the playback, websocket and servo stream threads under real-time scheduling "
+        "(Linux; root, CAP_SYS_NICE or an rtprio limit; default: on, where permitted)",
+    )
 
 
 def _check_port(flag: str, port: int) -> None:
@@ -180,6 +187,7 @@ def _run_serve(args: argparse.Namespace) -> int:
     from app.api import ApiSettings, create_app
     from app.api.deps import is_loopback
     from app.api.server import ApiServer
+    from app.servo.controller import ServoController
     from app.session import Session
     from app.ui.designer import Designer
 
@@ -187,7 +195,9 @@ def _run_serve(args: argparse.Namespace) -> int:
     _check_port("--api-port", args.api_port)
     if args.port == args.api_port:
         raise UserError("--port and --api-port must differ")
-    session = Session(robot_from_args(args), gait_params_from_args(args))
+    robot = robot_from_args(args)
+    servo = ServoController(robot, robot_dir=robot.urdf_path.parent, realtime=args.realtime)
+    session = Session(robot, gait_params_from_args(args), servo)
     settings = ApiSettings.for_host(
         args.host,
         token=args.token,
@@ -196,7 +206,9 @@ def _run_serve(args: argparse.Namespace) -> int:
         allow_remote_hardware=args.allow_remote_hardware,
     )
     try:
-        designer = Designer(session, host=args.host, port=args.port, settings=settings)
+        designer = Designer(
+            session, host=args.host, port=args.port, settings=settings, realtime=args.realtime
+        )
     except OSError as exc:
         raise UserError(
             f"cannot listen on {args.host}:{args.port}: {exc.strerror or exc}"
@@ -212,6 +224,7 @@ def _run_serve(args: argparse.Namespace) -> int:
     if not is_loopback(args.host):
         print(f"  listening beyond this machine; API token: {settings.token}", flush=True)
     print(f"  {session.plan.summary()}", flush=True)
+    print(f"  timing: {designer.realtime_summary()}", flush=True)
     try:
         while True:
             time.sleep(3600)

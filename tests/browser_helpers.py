@@ -22,8 +22,8 @@ def free_port() -> int:
 
 
 @contextmanager
-def running_designer(session: Session | None = None) -> Iterator[Designer]:
-    designer = Designer(session or Session(), host="127.0.0.1", port=free_port())
+def running_designer(session: Session | None = None, **options) -> Iterator[Designer]:
+    designer = Designer(session or Session(), host="127.0.0.1", port=free_port(), **options)
     try:
         yield designer
     finally:

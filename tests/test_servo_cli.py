@@ -38,7 +38,15 @@ def test_upload_streams_every_frame_to_the_device():
     expected = validate_plan(plan(FAST), default_servo_map())
     with PtyEmulator("ssc32", range(12)) as emulator:
         process = _trotter(
-            "upload", "--backend", "ssc32", "--port", emulator.path, "--cycles", "2", *FAST_FLAGS
+            "upload",
+            "--backend",
+            "ssc32",
+            "--port",
+            emulator.path,
+            "--cycles",
+            "2",
+            "--no-realtime",
+            *FAST_FLAGS,
         )
         out, err = process.communicate(timeout=120)
         assert process.returncode == 0, err

@@ -110,8 +110,10 @@ def add_upload_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--realtime",
-        action="store_true",
-        help="ask for real-time scheduling of the stream thread (Linux; root or CAP_SYS_NICE)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="run the stream thread under real-time scheduling (Linux; root, CAP_SYS_NICE or "
+        "an rtprio limit; default: on, where permitted)",
     )
     group.add_argument(
         "--no-exclusive", action="store_true", help="do not lock the port against other programs"

@@ -12,18 +12,17 @@ relax) go through one lock, so they never interleave mid-frame. A device error d
 (``SerialException``, write timeout, ``OSError``) ends the thread with state ERROR and the
 error text, and closes the backend so that it can be opened again.
 
-Real-time priority (opt-in, ``realtime=True``): on Linux the stream thread asks for
-SCHED_FIFO, which keeps its wake-ups on time when other programs load the CPUs; it needs root
-or CAP_SYS_NICE and silently stays at normal priority otherwise (``StreamStatus.realtime``
-says which). The thread sleeps between frames, so it never starves the machine; it still
-needs the GIL, so other busy Python threads in the process can delay it by up to
-``sys.getswitchinterval()``.
+Real-time priority (``realtime=True``; the CLI and the designer ask for it by default): on
+Linux the stream thread runs under SCHED_FIFO (``app.realtime``), which keeps its wake-ups on
+time when other programs load the CPUs; without the privilege it stays at normal priority
+(``StreamStatus.realtime`` says which). The thread sleeps between frames, so it never starves
+the machine; it still needs the GIL, so other busy Python threads in the process can delay it
+by up to ``sys.getswitchinterval()``.
 """
 
 from __future__ import annotations
 
 import itertools
-import os
 import threading
 import time
 from dataclasses import asdict, dataclass
@@ -32,6 +31,7 @@ from enum import Enum
 import numpy as np
 import serial
 
+from app.realtime import ask_for_realtime
 from app.servo.backends import Backend
 from app.servo.calibration import JOINT_NAMES, PlanRefusedError, PulseFrames
 from app.servo.protocols import Protocol, ProtocolError
@@ -39,7 +39,6 @@ from app.servo.protocols import Protocol, ProtocolError
 # Percentiles are over the most recent frames (a long run would otherwise grow without bound).
 LATENESS_WINDOW = 100_000
 DEVICE_ERRORS = (serial.SerialException, OSError)
-REALTIME_PRIORITY = 10  # SCHED_FIFO priority, 1-99: low, above every normal thread
 
 
 class StreamState(str, Enum):
@@ -181,15 +180,6 @@ def encode_all(frames: PulseFrames, protocol: Protocol, move_time_s: float) -> l
     return encoded
 
 
-def _ask_for_realtime() -> bool:
-    """SCHED_FIFO for the calling thread (Linux: pid 0 is this thread); False if refused."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
-    except (AttributeError, OSError):
-        return False
-    return True
-
-
 class Streamer:
     """Plays ``PulseFrames`` on a backend through a protocol; see the module docstring."""
 
@@ -315,7 +305,7 @@ class Streamer:
         finished: threading.Event,
     ) -> None:
         try:
-            granted = self.realtime and _ask_for_realtime()
+            granted = self.realtime and ask_for_realtime()
             with self._lock:
                 self._realtime_granted = granted
             self._stream(encoded, interval, total, stop)

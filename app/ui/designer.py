@@ -24,6 +24,7 @@ from pydantic import ValidationError
 from app.api.deps import ApiSettings
 from app.gait import GaitParams, GaitPlan, pose_at
 from app.presets import PresetError, list_presets, load_preset, save_preset
+from app.realtime import HOW_TO_GRANT, REALTIME_PRIORITY, ask_for_realtime
 from app.session import Session, SessionChange
 from app.ui.controls import (
     GAIT_FIELDS,
@@ -76,13 +77,16 @@ class Designer:
         host: str = "127.0.0.1",
         port: int = 8080,
         settings: ApiSettings | None = None,
+        realtime: bool = True,
     ) -> None:
         self.session = session
         self.settings = settings or ApiSettings(host=host, designer_port=port)
         # Hand the GIL round every 0.5 ms (default 5 ms), so the playback thread wakes on time
         # while viser's event loop serialises messages.
         sys.setswitchinterval(0.0005)
+        before = set(threading.enumerate())
         self.server = viser.ViserServer(host=host, port=port, label="Trotter", verbose=False)
+        viser_threads = [t for t in threading.enumerate() if t not in before]
         self.server.gui.configure_theme(control_width="large", dark_mode=False)
         self.server.initial_camera.position = (0.3, -0.85, 0.45)
         self.server.initial_camera.look_at = (0.3, 0.0, 0.05)
@@ -112,6 +116,26 @@ class Designer:
         self._unsubscribe = session.subscribe(self._on_session_change)
         self._thread = threading.Thread(target=self._playback_loop, name="playback", daemon=True)
         self._thread.start()
+        # Which timing threads run under SCHED_FIFO: the playback clock, and viser's event loop
+        # that puts each pose on the wire.
+        self.realtime_threads: dict[str, bool] = {}
+        if realtime:
+            timing = [("playback", self._thread)] + [("websocket", t) for t in viser_threads]
+            for name, thread in timing:
+                granted = thread.native_id is not None and ask_for_realtime(thread.native_id)
+                self.realtime_threads[name] = self.realtime_threads.get(name, True) and granted
+
+    @property
+    def realtime(self) -> bool:
+        """True when every timing thread got real-time scheduling."""
+        return bool(self.realtime_threads) and all(self.realtime_threads.values())
+
+    def realtime_summary(self) -> str:
+        if self.realtime:
+            return f"playback and websocket threads run real-time (SCHED_FIFO {REALTIME_PRIORITY})"
+        if not self.realtime_threads:
+            return "normal priority (--no-realtime)"
+        return f"normal priority: {HOW_TO_GRANT}"
 
     @property
     def url(self) -> str:
@@ -281,18 +305,21 @@ class Designer:
                 last = now
                 with self.server.atomic():
                     self._draw_pose_locked()
-                    self.robot_panel.draw_ghost(np.asarray(self.scene.base.position))
-                    if ticks % CHART_EVERY_TICKS == 0:
-                        self.robot_panel.refresh_status()
-                    params = self._shown_params
-                    self.physics.on_tick(self._t_s, loop_cycles(params) * params.period_s)
-                    if ticks % CHART_EVERY_TICKS == 0 and self.playing:
-                        t_cycle = self._t_s % self._shown_params.period_s
+            self.server.flush()
+            self.tick_times_s.append(time.monotonic())
+            # The rest of the tick can wait a millisecond: the robot's pose went out first.
+            with self._lock, self.server.atomic():
+                self.robot_panel.draw_ghost(np.asarray(self.scene.base.position))
+                params = self._shown_params
+                self.physics.on_tick(self._t_s, loop_cycles(params) * params.period_s)
+                if ticks % CHART_EVERY_TICKS == 0:
+                    self.robot_panel.refresh_status()
+                    if self.playing:
+                        t_cycle = self._t_s % params.period_s
                         with self._applying_session():
                             self.playback.time.value = round(t_cycle, 3)
                         self.charts.update(self._curves, t_cycle)
             self.server.flush()
-            self.tick_times_s.append(time.monotonic())
 
     def stop(self) -> None:
         self.session.stop()
