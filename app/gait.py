@@ -288,6 +288,15 @@ class GaitPlan:
         return out.getvalue()
 
 
+def _distinct_decimals(larger: float, smaller: float) -> tuple[str, str]:
+    """Both numbers with two decimals, or as many more as it takes for them to read apart."""
+    for places in range(2, 18):
+        a, b = f"{larger:.{places}f}", f"{smaller:.{places}f}"
+        if a != b:
+            break
+    return a, b
+
+
 def _located(
     kind: ProblemKind, frame: int, t_s: float, leg: int | None, joint: int | None, detail: str
 ):
@@ -339,9 +348,9 @@ def _find_problems(
 
     top = robot.max_joint_speed_rad_s
     for k, i, j in np.argwhere((speed > top) & (status == IKStatus.OK)[..., None]).tolist():
+        need, limit = _distinct_decimals(speed[k, i, j], top)
         detail = (
-            f"needs {speed[k, i, j]:.2f} rad/s to reach the next keyframe, "
-            f"the servo tops out at {top:.2f} rad/s"
+            f"needs {need} rad/s to reach the next keyframe, the servo tops out at {limit} rad/s"
         )
         problems.append(_located("joint_speed", k, at[k], i, j, detail))
 

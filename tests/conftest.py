@@ -1,4 +1,5 @@
-"""Shared fixtures: an isolated data folder, a free port, and real headless Chromium."""
+"""Shared fixtures: an isolated data folder, real headless Chromium, and a session with its API
+client whose servo maps save into a temporary robot folder."""
 
 from __future__ import annotations
 
@@ -54,3 +55,23 @@ def chromium() -> Iterator[object]:
             yield browser
         finally:
             browser.close()
+
+
+@pytest.fixture
+def session(tmp_path: Path):
+    """A fresh session, sim connected, whose ``save_servo_map`` writes under ``tmp_path``."""
+    from tests.api_helpers import session_in
+
+    session = session_in(tmp_path / "robot")
+    yield session
+    session.servo.disconnect()
+
+
+@pytest.fixture
+def client(session):
+    """A FastAPI test client on ``session`` with the default (loopback) settings."""
+    from fastapi.testclient import TestClient
+
+    from app.api import ApiSettings, create_app
+
+    return TestClient(create_app(session, ApiSettings()))

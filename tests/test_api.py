@@ -18,16 +18,6 @@ from app.session import Session
 from tests.browser_helpers import free_port
 
 
-@pytest.fixture
-def session() -> Session:
-    return Session()
-
-
-@pytest.fixture
-def client(session: Session) -> TestClient:
-    return TestClient(create_app(session, ApiSettings()))
-
-
 def test_health(client: TestClient):
     reply = client.get("/api/health")
     assert reply.status_code == 200

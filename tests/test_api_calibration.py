@@ -9,22 +9,8 @@ import json
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api import ApiSettings, create_app
 from app.servo.calibration import SERVO_MAP_FILE, load_servo_map
 from app.session import Session
-from tests.api_helpers import session_in
-
-
-@pytest.fixture
-def session(tmp_path) -> Session:
-    session = session_in(tmp_path / "robot")
-    yield session
-    session.servo.disconnect()
-
-
-@pytest.fixture
-def client(session: Session) -> TestClient:
-    return TestClient(create_app(session, ApiSettings()))
 
 
 def saved_path(session: Session):

@@ -35,18 +35,6 @@ MUTATING_ROUTES = [
 ]
 
 
-@pytest.fixture
-def session(tmp_path) -> Session:
-    session = session_in(tmp_path / "robot")
-    yield session
-    session.servo.disconnect()
-
-
-@pytest.fixture
-def client(session: Session) -> TestClient:
-    return TestClient(create_app(session, ApiSettings()))
-
-
 def test_status_of_the_default_sim_link(client: TestClient):
     status = client.get("/api/robot").json()
     assert status["backend"] == "sim" and status["connected"] is True

@@ -19,6 +19,7 @@ from app.gait import (
     DIAGONAL_PAIRS,
     GaitParams,
     ProblemKind,
+    _distinct_decimals,
     foot_and_body_world,
     plan,
     support_gaps,
@@ -327,6 +328,14 @@ def test_a_short_period_reports_joint_speed_above_the_servo_limit(robot):
         assert "rad/s" in p.message and f"joint {p.leg}_{p.joint}" in p.message
     # The slow paper gait stays under the limit everywhere.
     assert plan(PAPER, robot).peak_joint_speed_rad_s <= top
+
+
+@given(st.floats(0.1, 100.0), st.floats(1e-6, 1.0))
+def test_a_speed_problem_never_reads_as_needing_the_speed_the_servo_has(top, excess):
+    """A speed just over the limit used to read "needs 7.48 rad/s ... tops out at 7.48 rad/s"."""
+    need, limit = _distinct_decimals(top * (1 + excess), top)
+    assert float(need) > float(limit)
+    assert len(limit.split(".")[1]) >= 2
 
 
 @pytest.mark.parametrize("duty", [0.3, 0.4, 0.45])
