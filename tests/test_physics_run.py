@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import threading
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from app.gait import GaitParams, plan
 from app.physics import (
     InfeasiblePlanError,
+    PhysicsProcessError,
     SimulationSettings,
     commanded_angles,
     simulate,
@@ -179,6 +181,29 @@ def test_background_run_can_be_cancelled():
     job.cancel()
     assert job.wait(30)
     assert job.cancelled and job.result is None and job.error is None
+
+
+def test_background_run_happens_in_another_process_which_then_exits():
+    job = start_simulation(plan(GaitParams()), SimulationSettings(cycles=1))
+    assert job.pid is not None and job.pid != os.getpid()
+    assert job.wait(60) and job.result is not None
+    with pytest.raises(ProcessLookupError):
+        os.kill(job.pid, 0)  # reaped: nothing is left running
+
+
+def test_a_killed_physics_process_is_reported_not_hung():
+    started, done = threading.Event(), threading.Event()
+    job = start_simulation(
+        plan(GaitParams()),
+        SimulationSettings(cycles=200),
+        on_progress=lambda fraction: started.set(),
+        on_done=lambda j: done.set(),
+    )
+    assert started.wait(30)
+    job.kill()
+    assert done.wait(30)
+    assert isinstance(job.error, PhysicsProcessError) and "exit code -9" in str(job.error)
+    assert job.result is None and not job.cancelled
 
 
 def test_background_run_hands_back_errors():

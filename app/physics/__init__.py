@@ -2,10 +2,12 @@
 
 - ``model``: the MuJoCo model built from the robot's URDF, with hobby-servo actuators.
 - ``playback``: what the servo controller commands between keyframes (linear or step).
-- ``run``: ``simulate`` (blocking) and ``start_simulation`` (a background job for the designer).
+- ``run``: ``simulate`` (blocking); ``job``: ``start_simulation``, the designer's background run
+  in a child process.
 - ``metrics``: what is measured and how; ``result``: the run's metrics and time series.
 """
 
+from app.physics.job import PhysicsProcessError, SimulationJob, start_simulation
 from app.physics.metrics import PhysicsMetrics
 from app.physics.model import ContactSettings, QuadrupedModel, build_model, mjcf_from_robot
 from app.physics.playback import INTERPOLATIONS, commanded_angles
@@ -14,9 +16,7 @@ from app.physics.run import (
     InfeasiblePlanError,
     PhysicsUnstableError,
     SimulationCancelledError,
-    SimulationJob,
     simulate,
-    start_simulation,
 )
 from app.physics.settings import SimulationSettings
 
@@ -25,6 +25,7 @@ __all__ = [
     "ContactSettings",
     "InfeasiblePlanError",
     "PhysicsMetrics",
+    "PhysicsProcessError",
     "PhysicsResult",
     "PhysicsUnstableError",
     "QuadrupedModel",

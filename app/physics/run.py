@@ -6,8 +6,8 @@ The control loop is the servo controller of section 5 of the paper: every servo 
 sampled every ``sample_interval_s``. Nothing is random, so the same plan and settings give the
 same numbers.
 
-``simulate`` blocks; the designer runs it in a worker thread through ``start_simulation``, which
-reports progress and can be cancelled between samples.
+``simulate`` blocks, reports progress and can be cancelled between samples; the designer runs it
+in a child process through ``app.physics.job.start_simulation``.
 """
 
 from __future__ import annotations
@@ -230,76 +230,3 @@ def simulate(
         wall_time_s=wall_s,
         physics_steps=total_steps,
     )
-
-
-class SimulationJob:
-    """A physics check running in a daemon thread; see ``start_simulation``."""
-
-    def __init__(
-        self,
-        plan: GaitPlan,
-        settings: SimulationSettings | None,
-        on_progress: ProgressCallback | None,
-        on_done: Callable[[SimulationJob], None] | None,
-    ) -> None:
-        self.plan = plan
-        self.settings = settings or SimulationSettings()
-        self.progress = 0.0
-        self.result: PhysicsResult | None = None
-        self.error: BaseException | None = None
-        self.cancelled = False
-        self._cancel = threading.Event()
-        self._on_progress = on_progress
-        self._on_done = on_done
-        self._thread = threading.Thread(target=self._run, name="trotter-physics", daemon=True)
-
-    def _report(self, fraction: float) -> None:
-        self.progress = fraction
-        if self._on_progress is not None:
-            self._on_progress(fraction)
-
-    def _run(self) -> None:
-        try:
-            self.result = simulate(
-                self.plan, self.settings, progress=self._report, cancel=self._cancel
-            )
-        except SimulationCancelledError:
-            self.cancelled = True
-        except Exception as exc:  # handed to the caller through .error
-            self.error = exc
-        if self._on_done is not None:
-            self._on_done(self)
-
-    def start(self) -> SimulationJob:
-        self._thread.start()
-        return self
-
-    def cancel(self) -> None:
-        """Ask the run to stop at its next sample; ``on_done`` still runs (cancelled=True)."""
-        self._cancel.set()
-
-    @property
-    def done(self) -> bool:
-        return self._thread.ident is not None and not self._thread.is_alive()
-
-    def wait(self, timeout_s: float | None = None) -> bool:
-        """Block until the run ends; True if it has."""
-        self._thread.join(timeout_s)
-        return not self._thread.is_alive()
-
-
-def start_simulation(
-    plan: GaitPlan,
-    settings: SimulationSettings | None = None,
-    *,
-    on_progress: ProgressCallback | None = None,
-    on_done: Callable[[SimulationJob], None] | None = None,
-) -> SimulationJob:
-    """Start ``simulate(plan, settings)`` in a background thread and return its job at once.
-
-    ``on_progress(fraction)`` and ``on_done(job)`` are called from the worker thread. After
-    ``on_done``: ``job.result`` (a ``PhysicsResult``), or ``job.cancelled``, or ``job.error``
-    (e.g. ``InfeasiblePlanError``). MuJoCo releases the GIL while it steps, so the caller's
-    event loop stays responsive.
-    """
-    return SimulationJob(plan, settings, on_progress, on_done).start()

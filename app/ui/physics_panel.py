@@ -1,6 +1,6 @@
 """The designer's "Physics check" panel: run the current gait in MuJoCo and show how it walked.
 
-A run goes to a background thread (``app.physics.start_simulation``) so the sliders never wait:
+A run goes to a child process (``app.physics.start_simulation``) so the sliders never wait:
 its progress fills a bar, a second Run cancels the one still going, and the finished run's
 metrics (with the planned values beside them), a fell verdict and a chart of body roll, pitch
 and forward speed appear in the panel. A change of the gait marks that result as stale.
@@ -25,6 +25,7 @@ from pydantic import ValidationError
 
 from app.gait import GaitPlan
 from app.physics import PhysicsResult, SimulationJob, SimulationSettings, start_simulation
+from app.physics.job import warm_up
 from app.robot import Robot
 from app.session import Session, SessionChange
 from app.ui.frame_poses import send_orientations, send_positions
@@ -275,6 +276,8 @@ class PhysicsPanel:
         # MuJoCo's default warning handler writes MUJOCO_LOG.TXT into the working folder; an
         # unstable run is reported by the job's error instead.
         mujoco.set_mju_user_warning(lambda message: None)
+        # Runs go to a child process; start its fork server now, not on the first Run.
+        threading.Thread(target=warm_up, name="physics-warm-up", daemon=True).start()
         self.controls.run.on_click(lambda _: self.run())
         self.controls.cancel.on_click(lambda _: self.cancel())
         self.controls.show_robot.on_update(lambda _: self._on_show_robot())
@@ -413,4 +416,5 @@ class PhysicsPanel:
         job = self._job
         if job is not None:
             job.cancel()
-            job.wait(2.0)
+            if not job.wait(2.0):
+                job.kill()

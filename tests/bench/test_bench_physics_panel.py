@@ -10,9 +10,10 @@ Figures, each against the baseline measured in the same run:
   physics checks run back to back in the background (target: p99 jitter < 5 ms, >= 30 Hz);
 - slider-to-scene latency while physics checks run, next to none running (target: p95 < 20 ms).
 
-Physics checks run back to back here, a worst case: MuJoCo releases the GIL while it steps, so
-what they take from the designer is CPU time, and on a 2-core machine that other work also
-wants, the figures move with the machine's load (the designer benchmark's do too).
+Physics checks run back to back here, a worst case. Each runs in a child process
+(``app.physics.job``), so what it takes from the designer is CPU time, not the GIL; on a 2-core
+machine that other work also wants, the figures move with the machine's load (the designer
+benchmark's do too).
 """
 
 from __future__ import annotations

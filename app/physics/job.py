@@ -1,0 +1,176 @@
+"""A physics check in the background, in its own process.
+
+``simulate`` is MuJoCo stepping under a Python control loop: it keeps a core busy and holds the
+GIL most of the time. Run in a thread of the designer, it would share that GIL with the 60 Hz
+playback and the slider callbacks, and a busy machine could deschedule it while it holds the
+lock. So ``start_simulation`` runs it in a child process instead, started from a fork server
+that has already imported MuJoCo (``spawn`` where there is no fork server), and a small reader
+thread in the caller turns the child's messages into the job's progress and result.
+
+Child to parent, over a one-way pipe: ``("progress", fraction)`` any number of times, then one of
+``("result", PhysicsResult)``, ``("cancelled",)`` or ``("error", exception)``. The cancel flag
+is a ``multiprocessing.Event`` the run checks between samples.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+from collections.abc import Callable
+from multiprocessing.connection import Connection
+
+import mujoco
+
+from app.gait import GaitPlan
+from app.physics.result import PhysicsResult
+from app.physics.run import ProgressCallback, SimulationCancelledError, simulate
+from app.physics.settings import SimulationSettings
+
+_START_METHOD = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+_CONTEXT = multiprocessing.get_context(_START_METHOD)
+if _START_METHOD == "forkserver":
+    _CONTEXT.set_forkserver_preload(["app.physics.job"])
+
+
+class PhysicsProcessError(RuntimeError):
+    """The physics process ended without a result (killed, or crashed inside MuJoCo)."""
+
+
+def _child(
+    plan: GaitPlan, settings: SimulationSettings, pipe: Connection, cancel: threading.Event
+) -> None:
+    # MuJoCo's default warning handler writes MUJOCO_LOG.TXT into the working folder; an
+    # unstable run is reported through the error instead.
+    mujoco.set_mju_user_warning(lambda message: None)
+
+    def report(fraction: float) -> None:
+        pipe.send(("progress", fraction))
+
+    try:
+        result = simulate(plan, settings, progress=report, cancel=cancel)
+    except SimulationCancelledError:
+        pipe.send(("cancelled",))
+    except Exception as exc:  # handed to the parent through job.error
+        try:
+            pipe.send(("error", exc))
+        except Exception:  # an exception that cannot be pickled: send its text
+            pipe.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
+    else:
+        pipe.send(("result", result))
+    finally:
+        pipe.close()
+
+
+class SimulationJob:
+    """A physics check running in a child process; see ``start_simulation``."""
+
+    def __init__(
+        self,
+        plan: GaitPlan,
+        settings: SimulationSettings | None,
+        on_progress: ProgressCallback | None,
+        on_done: Callable[[SimulationJob], None] | None,
+    ) -> None:
+        self.plan = plan
+        self.settings = settings or SimulationSettings()
+        self.progress = 0.0
+        self.result: PhysicsResult | None = None
+        self.error: BaseException | None = None
+        self.cancelled = False
+        self._on_progress = on_progress
+        self._on_done = on_done
+        self._cancel = _CONTEXT.Event()
+        self._pipe, child_end = _CONTEXT.Pipe(duplex=False)
+        self._process = _CONTEXT.Process(
+            target=_child,
+            args=(plan, self.settings, child_end, self._cancel),
+            name="trotter-physics",
+            daemon=True,
+        )
+        self._child_end = child_end
+        self._reader = threading.Thread(target=self._read, name="trotter-physics", daemon=True)
+
+    def start(self) -> SimulationJob:
+        self._process.start()
+        self._child_end.close()  # the child holds its own copy: EOF here when it exits
+        self._reader.start()
+        return self
+
+    def _read(self) -> None:
+        ended = False
+        try:
+            while not ended:
+                try:
+                    message = self._pipe.recv()
+                except (EOFError, OSError):
+                    break
+                kind = message[0]
+                if kind == "progress":
+                    self.progress = message[1]
+                    if self._on_progress is not None:
+                        self._on_progress(message[1])
+                    continue
+                ended = True
+                if kind == "result":
+                    self.result = message[1]
+                elif kind == "cancelled":
+                    self.cancelled = True
+                else:
+                    self.error = message[1]
+        finally:
+            self._pipe.close()
+            self._process.join()
+            if not ended:
+                self.error = PhysicsProcessError(
+                    f"the physics process ended without a result (exit code "
+                    f"{self._process.exitcode})"
+                )
+            if self._on_done is not None:
+                self._on_done(self)
+
+    def cancel(self) -> None:
+        """Ask the run to stop at its next sample; ``on_done`` still runs (cancelled=True)."""
+        self._cancel.set()
+
+    @property
+    def done(self) -> bool:
+        return self._reader.ident is not None and not self._reader.is_alive()
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until the run ends; True if it has."""
+        self._reader.join(timeout_s)
+        return not self._reader.is_alive()
+
+    @property
+    def pid(self) -> int | None:
+        """The child process's id (None before ``start``)."""
+        return self._process.pid
+
+    def kill(self) -> None:
+        """End the process at once (shutdown); ``on_done`` runs with a PhysicsProcessError."""
+        if self._process.is_alive():
+            self._process.kill()
+
+
+def start_simulation(
+    plan: GaitPlan,
+    settings: SimulationSettings | None = None,
+    *,
+    on_progress: ProgressCallback | None = None,
+    on_done: Callable[[SimulationJob], None] | None = None,
+) -> SimulationJob:
+    """Start ``simulate(plan, settings)`` in a child process and return its job at once.
+
+    ``on_progress(fraction)`` and ``on_done(job)`` are called from the job's reader thread.
+    After ``on_done``: ``job.result`` (a ``PhysicsResult``), or ``job.cancelled``, or
+    ``job.error`` (e.g. ``InfeasiblePlanError``, or ``PhysicsProcessError`` if the process died).
+    """
+    return SimulationJob(plan, settings, on_progress, on_done).start()
+
+
+def warm_up() -> None:
+    """Start the fork server (it imports MuJoCo once) so the first check starts quickly."""
+    if _START_METHOD == "forkserver":
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
