@@ -6,7 +6,8 @@ scheduling a busy neighbour (a browser rasterising the 3D view in software, say)
 wake-ups by several milliseconds. Linux's SCHED_FIFO policy runs such a thread as soon as it is
 due. It needs root or CAP_SYS_NICE (or an ``rtprio`` limit); without them the thread simply stays
 at normal priority. The priority is low on the 1-99 scale (above every normal thread, below the
-kernel's own), and the kernel's real-time throttling keeps 5 % of each CPU for normal threads.
+kernel's own); by default the kernel's real-time throttling keeps 5 % of CPU time for normal
+threads. Threads a real-time thread starts do not inherit its policy.
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ def ask_for_realtime(native_thread_id: int = 0) -> bool:
     ``native_thread_id`` is a ``threading.Thread.native_id``; 0 means the calling thread.
     """
     try:
-        os.sched_setscheduler(native_thread_id, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+        # SCHED_RESET_ON_FORK: threads this one starts (viser's callback pool, say) begin at
+        # normal priority instead of inheriting real-time.
+        policy = os.SCHED_FIFO | os.SCHED_RESET_ON_FORK
+        os.sched_setscheduler(native_thread_id, policy, os.sched_param(REALTIME_PRIORITY))
     except (AttributeError, OSError):  # not Linux, not permitted, or the thread is gone
         return False
     return True
@@ -32,6 +36,7 @@ def ask_for_realtime(native_thread_id: int = 0) -> bool:
 def is_realtime(native_thread_id: int = 0) -> bool:
     """Whether a thread (0: the calling one) runs under SCHED_FIFO."""
     try:
-        return os.sched_getscheduler(native_thread_id) == os.SCHED_FIFO
+        policy = os.sched_getscheduler(native_thread_id)
+        return policy & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
     except (AttributeError, OSError):
         return False

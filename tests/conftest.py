@@ -75,3 +75,17 @@ def client(session):
     from app.api import ApiSettings, create_app
 
     return TestClient(create_app(session, ApiSettings()))
+
+
+@pytest.fixture(scope="session")
+def realtime_permitted() -> bool:
+    """Whether this machine grants SCHED_FIFO (asked from a throwaway thread)."""
+    import threading
+
+    from app.realtime import ask_for_realtime
+
+    granted: list[bool] = []
+    thread = threading.Thread(target=lambda: granted.append(ask_for_realtime()))
+    thread.start()
+    thread.join()
+    return granted[0]

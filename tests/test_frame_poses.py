@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import msgspec
 import numpy as np
+import pytest
 import viser
 import zstandard
 
@@ -52,7 +53,7 @@ def test_batched_poses_send_what_the_setters_send_and_skip_unmoved_frames():
             for frame, q, p in zip(by_setter, wxyz, positions, strict=True):
                 frame.wxyz = q
                 frame.position = p
-            assert send_orientations(batched, wxyz) <= FRAMES - 1
+            assert send_orientations(batched, wxyz) == FRAMES - 1
             assert send_positions(batched, positions) == FRAMES
             for a, b in zip(by_setter, batched, strict=True):
                 np.testing.assert_array_equal(a.wxyz, b.wxyz)  # the handles agree too
@@ -64,6 +65,18 @@ def test_batched_poses_send_what_the_setters_send_and_skip_unmoved_frames():
         setter, fast = _under(poses, "/setter/"), _under(poses, "/batched/")
         assert len(setter) > 0
         assert sorted(fast) == sorted(setter)
+    finally:
+        server.stop()
+
+
+def test_a_removed_frame_is_refused_as_viser_refuses_it():
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        frames = [server.scene.add_frame(f"/f/{i}", show_axes=False) for i in range(2)]
+        frames[1].remove()
+        assert not fast_path_available(frames[1])
+        with pytest.raises(RuntimeError, match="removed"):
+            send_orientations(frames, np.array([[0.0, 1.0, 0.0, 0.0]] * 2))
     finally:
         server.stop()
 

@@ -206,6 +206,15 @@ def test_a_killed_physics_process_is_reported_not_hung():
     assert job.result is None and not job.cancelled
 
 
+def test_a_job_whose_process_cannot_start_says_why():
+    done = threading.Event()
+    unpicklable = dataclasses.replace(plan(GaitParams()), problems=(lambda: None,))
+    job = start_simulation(unpicklable, on_done=lambda j: done.set())
+    assert done.wait(30) and job.wait(5)
+    assert isinstance(job.error, PhysicsProcessError)
+    assert "could not start the physics process" in str(job.error)
+
+
 def test_background_run_hands_back_errors():
     job = start_simulation(plan(GaitParams(period_s=0.3)), SimulationSettings(cycles=1))
     assert job.wait(30)

@@ -22,13 +22,21 @@ def _in_new_thread(function):
     return result[0]
 
 
-PERMITTED = _in_new_thread(ask_for_realtime)
+def test_a_granted_request_really_switches_the_thread_to_sched_fifo(realtime_permitted):
+    if not realtime_permitted:
+        pytest.skip(f"this machine refuses SCHED_FIFO ({HOW_TO_GRANT})")
+    assert _in_new_thread(lambda: (ask_for_realtime(), is_realtime())) == (True, True)
 
 
-def test_a_granted_request_really_switches_the_thread_to_sched_fifo():
-    granted, fifo_after = _in_new_thread(lambda: (ask_for_realtime(), is_realtime()))
-    assert granted == fifo_after
-    assert not is_realtime()  # the test's own thread was never touched
+def test_threads_a_realtime_thread_starts_begin_at_normal_priority(realtime_permitted):
+    if not realtime_permitted:
+        pytest.skip(f"this machine refuses SCHED_FIFO ({HOW_TO_GRANT})")
+
+    def parent() -> tuple[bool, bool]:
+        ask_for_realtime()
+        return is_realtime(), _in_new_thread(is_realtime)
+
+    assert _in_new_thread(parent) == (True, False)
 
 
 def test_a_request_for_a_thread_that_does_not_exist_is_refused_without_raising():
@@ -36,19 +44,17 @@ def test_a_request_for_a_thread_that_does_not_exist_is_refused_without_raising()
     assert is_realtime(2**31 - 7) is False
 
 
-def test_the_designer_asks_for_its_timing_threads_by_default():
+def test_the_designer_asks_for_its_timing_threads_by_default(realtime_permitted):
     with running_designer(Session()) as designer:
         assert set(designer.realtime_threads) == {"playback", "websocket"}
-        playback = designer._thread.native_id
-        if PERMITTED:
-            assert designer.realtime
-            assert is_realtime(playback)
-            assert "SCHED_FIFO" in designer.realtime_summary()
-        else:
-            assert not designer.realtime
-            assert not is_realtime(playback)
-            assert HOW_TO_GRANT in designer.realtime_summary()
-        assert not is_realtime(threading.main_thread().native_id)
+        timing = [designer._thread, *designer.websocket_threads]
+        assert len(timing) == 2  # the playback clock and viser's one event loop thread
+        assert designer.realtime == realtime_permitted
+        assert [is_realtime(thread.native_id) for thread in timing] == [realtime_permitted] * 2
+        summary = designer.realtime_summary()
+        assert ("SCHED_FIFO" if realtime_permitted else HOW_TO_GRANT) in summary
+        others = [t for t in threading.enumerate() if t not in timing]
+        assert not any(is_realtime(thread.native_id) for thread in others)
 
 
 def test_no_realtime_leaves_every_thread_at_normal_priority():
@@ -67,12 +73,15 @@ def test_cli_asks_for_realtime_unless_told_not_to(command):
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux scheduling only")
-def test_the_servo_stream_thread_gets_the_same_treatment():
+@pytest.mark.parametrize("realtime", [True, False])
+def test_the_servo_stream_thread_gets_the_same_treatment(realtime, realtime_permitted):
     from app.servo.controller import ServoController
 
-    controller = ServoController(realtime=True)
+    controller = ServoController(realtime=realtime)
     controller.connect("sim")
-    plan = Session().active_plan
-    controller.upload(plan, cycles=1)
-    status = controller.wait(5.0)
-    assert status.realtime == PERMITTED
+    try:
+        controller.upload(Session().active_plan, cycles=1)
+        status = controller.wait(5.0)
+    finally:
+        controller.disconnect()
+    assert status.realtime == (realtime and realtime_permitted)

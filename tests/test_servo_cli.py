@@ -62,7 +62,7 @@ def test_upload_streams_every_frame_to_the_device():
         assert frame.move_time_ms == 50
 
 
-def test_ctrl_c_is_an_emergency_stop_with_relax():
+def test_ctrl_c_is_an_emergency_stop_with_relax(realtime_permitted):
     with PtyEmulator("lx16a", range(1, 13)) as emulator:
         process = _trotter(
             "upload", "--backend", "lx16a", "--port", emulator.path, "--cycles", "0", "--relax"
@@ -77,6 +77,8 @@ def test_ctrl_c_is_an_emergency_stop_with_relax():
     assert f"sent {sent} frames until stopped" in out
     assert "stopped" in out and "ms after the stop request" in out
     assert "Traceback" not in err
+    # Real-time scheduling is the default, where the machine grants it.
+    assert f"timing ({'real-time' if realtime_permitted else 'normal'} priority)" in out
 
 
 def test_unplugged_device_is_reported_in_one_line(capsys):

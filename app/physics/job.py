@@ -18,6 +18,7 @@ import multiprocessing
 import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
+from multiprocessing.synchronize import Event
 
 import mujoco
 
@@ -36,9 +37,7 @@ class PhysicsProcessError(RuntimeError):
     """The physics process ended without a result (killed, or crashed inside MuJoCo)."""
 
 
-def _child(
-    plan: GaitPlan, settings: SimulationSettings, pipe: Connection, cancel: threading.Event
-) -> None:
+def _child(plan: GaitPlan, settings: SimulationSettings, pipe: Connection, cancel: Event) -> None:
     # MuJoCo's default warning handler writes MUJOCO_LOG.TXT into the working folder; an
     # unstable run is reported through the error instead.
     mujoco.set_mju_user_warning(lambda message: None)
@@ -91,42 +90,53 @@ class SimulationJob:
         self._reader = threading.Thread(target=self._read, name="trotter-physics", daemon=True)
 
     def start(self) -> SimulationJob:
-        self._process.start()
+        try:
+            self._process.start()
+        except Exception as exc:  # no fork server, or the plan would not pickle
+            self.error = PhysicsProcessError(f"could not start the physics process: {exc}")
         self._child_end.close()  # the child holds its own copy: EOF here when it exits
-        self._reader.start()
+        self._reader.start()  # on_done runs from it in every case
         return self
 
     def _read(self) -> None:
-        ended = False
+        failure = None
         try:
-            while not ended:
-                try:
-                    message = self._pipe.recv()
-                except (EOFError, OSError):
-                    break
-                kind = message[0]
-                if kind == "progress":
-                    self.progress = message[1]
-                    if self._on_progress is not None:
-                        self._on_progress(message[1])
-                    continue
-                ended = True
-                if kind == "result":
-                    self.result = message[1]
-                elif kind == "cancelled":
-                    self.cancelled = True
-                else:
-                    self.error = message[1]
+            if self.error is None:  # else the process never started
+                failure = self._receive()
         finally:
             self._pipe.close()
-            self._process.join()
-            if not ended:
-                self.error = PhysicsProcessError(
-                    f"the physics process ended without a result (exit code "
-                    f"{self._process.exitcode})"
-                )
+            if self._process.pid is not None:
+                if failure is not None:
+                    self._process.kill()  # no use for whatever else it has to say
+                self._process.join()
+            if failure is not None:
+                self.error = PhysicsProcessError(f"{failure} (exit code {self._process.exitcode})")
             if self._on_done is not None:
                 self._on_done(self)
+
+    def _receive(self) -> str | None:
+        """Follow the child's messages to its last; the reason if it gave none."""
+        while True:
+            try:
+                message = self._pipe.recv()
+            except (EOFError, OSError):
+                return "the physics process ended without a result"
+            except Exception as exc:  # an answer that would not unpickle
+                return f"could not read the physics process's answer ({exc})"
+            kind = message[0]
+            if kind == "progress":
+                self.progress = message[1]
+                if self._on_progress is not None:
+                    self._on_progress(message[1])
+            elif kind == "result":
+                self.result = message[1]
+                return None
+            elif kind == "cancelled":
+                self.cancelled = True
+                return None
+            else:
+                self.error = message[1]
+                return None
 
     def cancel(self) -> None:
         """Ask the run to stop at its next sample; ``on_done`` still runs (cancelled=True)."""

@@ -12,6 +12,7 @@ in a child process through ``app.physics.job.start_simulation``.
 
 from __future__ import annotations
 
+import multiprocessing.synchronize
 import threading
 import time
 from collections.abc import Callable
@@ -85,7 +86,7 @@ def simulate(
     settings: SimulationSettings | None = None,
     *,
     progress: ProgressCallback | None = None,
-    cancel: threading.Event | None = None,
+    cancel: threading.Event | multiprocessing.synchronize.Event | None = None,
     quadruped: QuadrupedModel | None = None,
 ) -> PhysicsResult:
     """Run ``plan`` for ``settings.cycles`` cycles and measure it (see ``app.physics.metrics``).

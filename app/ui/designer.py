@@ -39,6 +39,7 @@ from app.ui.scene import RobotScene, ScenePose, loop_cycles
 
 PLAYBACK_HZ = 60.0
 CHART_EVERY_TICKS = 6  # the time marker and scrubber move at 10 Hz
+MIN_SLEEP_S = 0.0005
 MAX_LISTED_PROBLEMS = 6
 
 
@@ -86,7 +87,8 @@ class Designer:
         sys.setswitchinterval(0.0005)
         before = set(threading.enumerate())
         self.server = viser.ViserServer(host=host, port=port, label="Trotter", verbose=False)
-        viser_threads = [t for t in threading.enumerate() if t not in before]
+        # viser's event loop thread, which serialises and writes every message.
+        self.websocket_threads = [t for t in threading.enumerate() if t not in before]
         self.server.gui.configure_theme(control_width="large", dark_mode=False)
         self.server.initial_camera.position = (0.3, -0.85, 0.45)
         self.server.initial_camera.look_at = (0.3, 0.0, 0.05)
@@ -120,7 +122,8 @@ class Designer:
         # that puts each pose on the wire.
         self.realtime_threads: dict[str, bool] = {}
         if realtime:
-            timing = [("playback", self._thread)] + [("websocket", t) for t in viser_threads]
+            websocket = [("websocket", thread) for thread in self.websocket_threads]
+            timing = [("playback", self._thread), *websocket]
             for name, thread in timing:
                 granted = thread.native_id is not None and ask_for_realtime(thread.native_id)
                 self.realtime_threads[name] = self.realtime_threads.get(name, True) and granted
@@ -290,9 +293,10 @@ class Designer:
         while not self._stop.is_set():
             deadline += interval
             now = time.monotonic()
-            if deadline - now < -interval:  # fell behind by more than a frame: re-anchor
-                deadline = now
-            elif self._stop.wait(max(0.0, deadline - now)):
+            if deadline - now < -interval:  # fell behind by more than a frame: drop it
+                deadline = now + interval
+            # Always some sleep: a real-time thread that overran must still yield its core.
+            if self._stop.wait(max(MIN_SLEEP_S, deadline - now)):
                 break
             now = time.monotonic()
             ticks += 1
@@ -305,8 +309,8 @@ class Designer:
                 last = now
                 with self.server.atomic():
                     self._draw_pose_locked()
+            self.tick_times_s.append(time.monotonic())  # the pose is viser's to send from here
             self.server.flush()
-            self.tick_times_s.append(time.monotonic())
             # The rest of the tick can wait a millisecond: the robot's pose went out first.
             with self._lock, self.server.atomic():
                 self.robot_panel.draw_ghost(np.asarray(self.scene.base.position))

@@ -25,9 +25,12 @@ _ATOL = 1e-8
 
 
 def fast_path_available(frame: viser.SceneNodeHandle) -> bool:
+    """Whether ``frame`` has the viser internals the fast path needs and is not removed (a
+    removed node goes through viser's setter, which refuses the write)."""
     impl = getattr(frame, "_impl", None)
     return (
         impl is not None
+        and getattr(impl, "removed", True) is False
         and isinstance(getattr(impl, "wxyz", None), np.ndarray)
         and isinstance(getattr(impl, "position", None), np.ndarray)
         and callable(getattr(getattr(impl, "api", None), "_queue_scene_message", None))
@@ -39,19 +42,21 @@ def _moved(current: np.ndarray, new: np.ndarray) -> np.ndarray:
 
 
 def send_orientations(frames: Sequence[viser.SceneNodeHandle], wxyz: np.ndarray) -> int:
-    """Set ``frames[i].wxyz = wxyz[i]`` for every frame that moved; returns how many did."""
+    """Set ``frames[i].wxyz = wxyz[i]`` for every frame that moved; returns how many were sent
+    (all of them on the fallback path, whose setters make their own checks)."""
     return _send(frames, wxyz, "wxyz", _messages.SetOrientationMessage)
 
 
 def send_positions(frames: Sequence[viser.SceneNodeHandle], positions: np.ndarray) -> int:
-    """Set ``frames[i].position = positions[i]`` for every frame that moved; returns how many."""
+    """Set ``frames[i].position = positions[i]`` for every frame that moved; returns how many
+    were sent (as ``send_orientations``)."""
     return _send(frames, positions, "position", _messages.SetPositionMessage)
 
 
 def _send(frames: Sequence, values: np.ndarray, field: str, message_type: type) -> int:
     width = 4 if field == "wxyz" else 3
     values = np.asarray(values, dtype=np.float64).reshape(len(frames), width)
-    if not frames or not fast_path_available(frames[0]):
+    if not all(fast_path_available(frame) for frame in frames):
         for frame, value in zip(frames, values, strict=True):
             setattr(frame, field, value)
         return len(frames)
