@@ -7,7 +7,7 @@ wake-ups by several milliseconds. Linux's SCHED_FIFO policy runs such a thread a
 due. It needs root or CAP_SYS_NICE (or an ``rtprio`` limit); without them the thread simply stays
 at normal priority. The priority is low on the 1-99 scale (above every normal thread, below the
 kernel's own); by default the kernel's real-time throttling keeps 5 % of CPU time for normal
-threads. Threads a real-time thread starts do not inherit its policy.
+threads. Threads a real-time thread starts do not inherit its policy unless asked.
 """
 
 from __future__ import annotations
@@ -18,15 +18,15 @@ REALTIME_PRIORITY = 10
 HOW_TO_GRANT = "real-time scheduling needs Linux and root, CAP_SYS_NICE or an rtprio limit"
 
 
-def ask_for_realtime(native_thread_id: int = 0) -> bool:
+def ask_for_realtime(native_thread_id: int = 0, inherited: bool = False) -> bool:
     """Put a thread under SCHED_FIFO at ``REALTIME_PRIORITY``; False if refused.
 
     ``native_thread_id`` is a ``threading.Thread.native_id``; 0 means the calling thread.
+    ``inherited``: threads it starts from now on run real-time too (else SCHED_RESET_ON_FORK
+    starts them at normal priority).
     """
     try:
-        # SCHED_RESET_ON_FORK: threads this one starts (viser's callback pool, say) begin at
-        # normal priority instead of inheriting real-time.
-        policy = os.SCHED_FIFO | os.SCHED_RESET_ON_FORK
+        policy = os.SCHED_FIFO if inherited else os.SCHED_FIFO | os.SCHED_RESET_ON_FORK
         os.sched_setscheduler(native_thread_id, policy, os.sched_param(REALTIME_PRIORITY))
     except (AttributeError, OSError):  # not Linux, not permitted, or the thread is gone
         return False

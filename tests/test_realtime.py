@@ -28,15 +28,16 @@ def test_a_granted_request_really_switches_the_thread_to_sched_fifo(realtime_per
     assert _in_new_thread(lambda: (ask_for_realtime(), is_realtime())) == (True, True)
 
 
-def test_threads_a_realtime_thread_starts_begin_at_normal_priority(realtime_permitted):
+def test_threads_a_realtime_thread_starts_are_normal_unless_it_is_inherited(realtime_permitted):
     if not realtime_permitted:
         pytest.skip(f"this machine refuses SCHED_FIFO ({HOW_TO_GRANT})")
 
-    def parent() -> tuple[bool, bool]:
-        ask_for_realtime()
+    def parent(inherited: bool) -> tuple[bool, bool]:
+        ask_for_realtime(inherited=inherited)
         return is_realtime(), _in_new_thread(is_realtime)
 
-    assert _in_new_thread(parent) == (True, False)
+    assert _in_new_thread(lambda: parent(False)) == (True, False)
+    assert _in_new_thread(lambda: parent(True)) == (True, True)  # viser's callback threads
 
 
 def test_a_request_for_a_thread_that_does_not_exist_is_refused_without_raising():
@@ -53,8 +54,7 @@ def test_the_designer_asks_for_its_timing_threads_by_default(realtime_permitted)
         assert [is_realtime(thread.native_id) for thread in timing] == [realtime_permitted] * 2
         summary = designer.realtime_summary()
         assert ("SCHED_FIFO" if realtime_permitted else HOW_TO_GRANT) in summary
-        others = [t for t in threading.enumerate() if t not in timing]
-        assert not any(is_realtime(thread.native_id) for thread in others)
+        assert not is_realtime(threading.main_thread().native_id)
 
 
 def test_no_realtime_leaves_every_thread_at_normal_priority():

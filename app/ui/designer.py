@@ -119,13 +119,15 @@ class Designer:
         self._thread = threading.Thread(target=self._playback_loop, name="playback", daemon=True)
         self._thread.start()
         # Which timing threads run under SCHED_FIFO: the playback clock, and viser's event loop
-        # that puts each pose on the wire.
+        # that puts each pose on the wire. The callback threads viser starts from its event
+        # loop, which run every slider update (re-plan, IK, the new pose), inherit it.
         self.realtime_threads: dict[str, bool] = {}
         if realtime:
-            websocket = [("websocket", thread) for thread in self.websocket_threads]
-            timing = [("playback", self._thread), *websocket]
-            for name, thread in timing:
-                granted = thread.native_id is not None and ask_for_realtime(thread.native_id)
+            websocket = [("websocket", thread, True) for thread in self.websocket_threads]
+            for name, thread, inherited in [("playback", self._thread, False), *websocket]:
+                granted = thread.native_id is not None and ask_for_realtime(
+                    thread.native_id, inherited
+                )
                 self.realtime_threads[name] = self.realtime_threads.get(name, True) and granted
 
     @property
