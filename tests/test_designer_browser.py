@@ -110,6 +110,11 @@ def test_screenshot_shows_a_rendered_robot(chromium, tmp_path):
         canvas = page.locator("canvas").first
         canvas.wait_for()
         page.wait_for_timeout(3000)  # meshes load and the robot walks a little
+        # viser's "Software WebGL rendering detected" notice is about this headless browser.
+        notice = page.get_by_text("Software WebGL rendering detected")
+        if notice.count():
+            page.locator(".mantine-Notification-closeButton").first.click()
+            notice.wait_for(state="hidden")
         shot = page.screenshot(path=str(tmp_path / "designer.png"))
         rendered, detail = canvas_is_rendered(canvas.screenshot())
         assert rendered, f"the 3D canvas looks blank: {detail}"
