@@ -187,7 +187,6 @@ def _run_serve(args: argparse.Namespace) -> int:
     from app.api import ApiSettings, create_app
     from app.api.deps import is_loopback
     from app.api.server import ApiServer
-    from app.servo.controller import ServoController
     from app.session import Session
     from app.ui.designer import Designer
 
@@ -195,9 +194,7 @@ def _run_serve(args: argparse.Namespace) -> int:
     _check_port("--api-port", args.api_port)
     if args.port == args.api_port:
         raise UserError("--port and --api-port must differ")
-    robot = robot_from_args(args)
-    servo = ServoController(robot, robot_dir=robot.urdf_path.parent, realtime=args.realtime)
-    session = Session(robot, gait_params_from_args(args), servo)
+    session = Session(robot_from_args(args), gait_params_from_args(args), realtime=args.realtime)
     settings = ApiSettings.for_host(
         args.host,
         token=args.token,

@@ -41,10 +41,15 @@ class Session:
         robot: Robot | None = None,
         params: GaitParams | None = None,
         servo: ServoController | None = None,
+        realtime: bool = False,
     ) -> None:
+        """``realtime``: the default servo controller's stream thread asks for real-time
+        scheduling (``app.realtime``); ignored when ``servo`` is given."""
         self.robot = robot or default_robot()
         # The simulated servo controller is connected from the start: no hardware needed.
-        self.servo = servo or ServoController(self.robot, robot_dir=self.robot.urdf_path.parent)
+        self.servo = servo or ServoController(
+            self.robot, robot_dir=self.robot.urdf_path.parent, realtime=realtime
+        )
         if not self.servo.connected:
             self.servo.connect("sim")
         self._lock = threading.RLock()

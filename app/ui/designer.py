@@ -123,12 +123,10 @@ class Designer:
         # loop, which run every slider update (re-plan, IK, the new pose), inherit it.
         self.realtime_threads: dict[str, bool] = {}
         if realtime:
-            websocket = [("websocket", thread, True) for thread in self.websocket_threads]
-            for name, thread, inherited in [("playback", self._thread, False), *websocket]:
-                granted = thread.native_id is not None and ask_for_realtime(
-                    thread.native_id, inherited
-                )
-                self.realtime_threads[name] = self.realtime_threads.get(name, True) and granted
+            self.realtime_threads["playback"] = ask_for_realtime(self._thread.native_id)
+            threads = self.websocket_threads
+            granted = [ask_for_realtime(thread.native_id, inherited=True) for thread in threads]
+            self.realtime_threads["websocket"] = bool(granted) and all(granted)
 
     @property
     def realtime(self) -> bool:

@@ -17,7 +17,6 @@ import math
 import threading
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 import viser
 import viser.uplot as uplot
@@ -273,9 +272,6 @@ class PhysicsPanel:
         self._laps = 0  # times the designer's playback loop has wrapped
         self._last_tick_s = 0.0
         self._shown_sample: tuple[int, int] | None = None  # (result id, sample) on the ghost
-        # MuJoCo's default warning handler writes MUJOCO_LOG.TXT into the working folder; an
-        # unstable run is reported by the job's error instead.
-        mujoco.set_mju_user_warning(lambda message: None)
         # Runs go to a child process; start its fork server now, not on the first Run.
         threading.Thread(target=warm_up, name="physics-warm-up", daemon=True).start()
         self.controls.run.on_click(lambda _: self.run())

@@ -11,6 +11,7 @@ from collections.abc import Iterator
 import numpy as np
 import websockets.asyncio.server
 
+from app.realtime import is_realtime
 from app.ui.designer import PLAYBACK_HZ
 from tests.bench.report import percentile_ms
 from tests.browser_helpers import slider_thumb, wait_until
@@ -77,6 +78,6 @@ def wire_stats(tick_times_s: np.ndarray, send_times_s: np.ndarray) -> dict[str, 
 def demote_to_normal_priority(designer) -> None:
     """Put the designer's timing threads back under normal scheduling (for a baseline)."""
     for thread in threading.enumerate():
-        if thread.native_id is not None and os.sched_getscheduler(thread.native_id) != 0:
+        if is_realtime(thread.native_id):
             os.sched_setscheduler(thread.native_id, os.SCHED_OTHER, os.sched_param(0))
     designer.realtime_threads = {name: False for name in designer.realtime_threads}
