@@ -154,7 +154,12 @@ def test_stop_kills_running_trials_and_keeps_the_finished_ones(tmp_path):
     run = TuningRun(_spec(), ROBOT, storage=url, trials=50, workers=2, evaluate=slow_bowl)
     run.start()
     deadline = time.monotonic() + 60
-    while run.status().finished < 2 and time.monotonic() < deadline:
+    # Stop once two trials are finished and another has begun (its 1.5 s not half gone), so
+    # there is a running trial to stop whatever the timing of the two workers.
+    while time.monotonic() < deadline:
+        status = run.status()
+        if status.finished >= 2 and any(p < 0.5 for p in status.active.values()):
+            break
         time.sleep(0.05)
     run.stop()
     assert run.wait(30)
@@ -167,6 +172,31 @@ def test_stop_kills_running_trials_and_keeps_the_finished_ones(tmp_path):
         t.user_attrs["result"]["failure"] == "stopped before it finished" for t in stopped
     )
     assert len([t for t in trials if t.state == TrialState.COMPLETE]) == status.complete
+
+
+def test_a_ctrl_c_inside_wait_still_waits_for_every_worker(tmp_path):
+    """A KeyboardInterrupt that lands in ``Thread.join`` makes Python 3.11 think the thread has
+    ended (bpo-45274's handler releases the lock the running thread holds): the tuner must not
+    trust it, or the process exits with a trial left RUNNING (seen from ``trotter tune``)."""
+    import threading
+
+    url = _storage(tmp_path)
+    run = TuningRun(_spec(), ROBOT, storage=url, trials=50, workers=1, evaluate=slow_bowl)
+    run.start()
+    deadline = time.monotonic() + 60
+    while not run.status().active and time.monotonic() < deadline:
+        time.sleep(0.05)
+    ctrl_c = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    ctrl_c.start()
+    with pytest.raises(KeyboardInterrupt):
+        while not run.wait(5):  # 50 trials of 1.5 s: only the Ctrl-C ends this loop
+            pass
+    ctrl_c.join()
+    assert run.running and not run.wait(0.1)  # its trial is still being evaluated
+    run.stop()
+    assert run.wait(30) and not run.status().running
+    states = [t.state for t in _trials(url, run.study_name)]
+    assert TrialState.RUNNING not in states and TrialState.FAIL in states
 
 
 def test_a_study_joined_with_another_setup_is_refused(tmp_path):

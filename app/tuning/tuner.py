@@ -188,6 +188,10 @@ class TuningRun:
         self._distributions = distributions(self.spec)
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        # Set by the last worker thread to end. Not Thread.join or is_alive: a Ctrl-C landing in
+        # join makes Python 3.11 mark a running thread ended (bpo-45274's except branch releases
+        # the lock the thread holds), and the process would exit with its trial RUNNING.
+        self._ended = threading.Event()
         self._threads: list[threading.Thread] = []
         self._started_at: float | None = None
         self._ended_at: float | None = None
@@ -244,12 +248,10 @@ class TuningRun:
         self.wait(10.0)
 
     def wait(self, timeout_s: float | None = None) -> bool:
-        """Block until every worker thread has ended; True if they have."""
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        for thread in self._threads:
-            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
-            thread.join(remaining)
-        return not self.running
+        """Block until every worker thread has ended; True if they have (or none started)."""
+        if self._started_at is None:
+            return True
+        return self._ended.wait(timeout_s)
 
     def run(self) -> TuningStatus:
         """Start and wait (Ctrl-C: stop, wait, then re-raise)."""
@@ -265,7 +267,7 @@ class TuningRun:
 
     @property
     def running(self) -> bool:
-        return any(thread.is_alive() for thread in self._threads)
+        return self._started_at is not None and not self._ended.is_set()
 
     def worker_pids(self) -> dict[int, int]:
         """Trial number -> the process evaluating it, for the trials running now."""
@@ -365,6 +367,7 @@ class TuningRun:
                 if self._live == 0:
                     self._ended_at = time.monotonic()
                     atexit.unregister(self._stop_at_exit)
+                    self._ended.set()
 
     def _candidate(self, trial: Trial) -> Candidate:
         values = dict(trial.params)
