@@ -47,9 +47,9 @@ def test_start_follow_best_and_apply(tuning_client, session):
     assert status["finished"] == 2 and status["error"] is None
     assert status["complete"] + status["pruned"] + status["fell"] + status["infeasible"] == 2
     history = client.get("/api/tune/history").json()["trials"]
-    # The start, the first suggested balance setting; the second one waits for a next run.
+    # The start, the first suggested setting; the other two wait for a next run.
     assert [(t["number"], t["state"] == "waiting") for t in history] == [
-        (0, False), (1, False), (2, True),
+        (0, False), (1, False), (2, True), (3, True),
     ]  # fmt: skip
     assert history[0]["is_start"] and history[0]["values"]["swing_height_m"] == 0.03
 

@@ -72,7 +72,7 @@ def test_a_short_physics_tune_writes_a_preset_that_plan_reads(tmp_path, _isolate
     assert again.returncode == 0, again.stderr
     assert "the study has 3" in again.stdout
     trials = _study_trials(_isolated_data_dir / "tuning.db")
-    assert [t.number for t in trials] == [0, 1, 2]
+    assert [t.number for t in trials if t.state.is_finished()] == [0, 1, 2]
 
 
 def test_without_output_the_best_gait_is_saved_as_a_named_preset(_isolated_data_dir):

@@ -88,9 +88,12 @@ def test_the_balance_settings_are_suggested_on_the_free_parameters_only():
     assert spec.suggested[0] == spec.start_values() | {
         "knee_sign": "flipped", "duty": 0.55, "swing_height_m": 0.01,
     }  # fmt: skip
-    assert len(spec.suggested) == 2
+    assert len(spec.suggested) == 3
+    assert spec.suggested[2] == spec.start_values() | {
+        "knee_sign": "flipped", "duty": 0.68, "period_s": 0.5, "swing_height_m": 0.01,
+    }  # fmt: skip
     only_duty = make_spec(ROBOT, GaitParams(), free=("duty",))
-    assert only_duty.suggested == ({"duty": 0.55},)  # one left: the two differ in swing only
+    assert only_duty.suggested == ({"duty": 0.55}, {"duty": 0.68})  # the first two: one duty
     narrow = make_spec(ROBOT, GaitParams(), free=("knees", "duty"), bounds={"knees": ("as_built",)})
     assert narrow.suggested == ()  # flipped knees are not a choice
     assert make_spec(ROBOT, GaitParams(), suggest=False).suggested == ()

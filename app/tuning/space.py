@@ -79,7 +79,8 @@ ALIASES: dict[str, str] = {"knee_branch": "knee_sign", "knees": "knee_sign"}
 # Default search bounds where the field's own limits are far wider than a useful search.
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "duty": (0.5, 0.7),  # below 0.5 a trot has instants with no foot down
-    "period_s": (0.6, 1.4),
+    # Short periods with a long duty walk straightest in the perturbed worlds (README, tuning).
+    "period_s": (0.4, 1.4),
     "keyframes": (10, 50),
     "speed_gain": (0.9, 1.2),
 }

@@ -36,10 +36,13 @@ DEFAULT_WORLDS = 8
 DEFAULT_CYCLES = 4
 # Trials a new study evaluates right after the start, where their parameters are free: the
 # balance aids the README's balance benchmark measured to walk (knees flipped forward, a short
-# four-foot overlap, a low swing). Each changes only what is free, within its bounds.
+# four-foot overlap, a low swing), and the quick long-duty trot that a grid over period, duty and
+# swing height found to yaw least in the perturbed worlds. Each changes only what is free,
+# within its bounds.
 SUGGESTED_STARTS: tuple[dict[str, float | str], ...] = (
     {"knee_sign": "flipped", "duty": 0.55, "swing_height_m": 0.01, "sway": 0.0},
     {"knee_sign": "flipped", "duty": 0.55, "swing_height_m": 0.015, "sway": 0.0},
+    {"knee_sign": "flipped", "duty": 0.68, "period_s": 0.5, "swing_height_m": 0.01, "sway": 0.0},
 )
 
 
