@@ -34,12 +34,14 @@ if TYPE_CHECKING:  # ForkServerContext does not exist on Windows
     from app.physics.run import ProgressCallback
 
 # MuJoCo (``app.physics.run``) is imported by the fork server and the child, not by the caller.
+# So is yourdfpy (it brings trimesh): the model builder reads the URDF with it, and importing it
+# in each child cost every physics check and every tuner worker 2.4 s of CPU before it began.
 
 _CONTEXT: ForkServerContext | SpawnContext
 if "forkserver" in multiprocessing.get_all_start_methods():
     _START_METHOD = "forkserver"
     _CONTEXT = multiprocessing.get_context("forkserver")
-    _CONTEXT.set_forkserver_preload(["app.physics.job", "app.physics.run"])
+    _CONTEXT.set_forkserver_preload(["app.physics.job", "app.physics.run", "yourdfpy"])
 else:
     _START_METHOD = "spawn"
     _CONTEXT = multiprocessing.get_context("spawn")

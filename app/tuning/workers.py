@@ -29,6 +29,7 @@ from app.physics.job import process_context
 from app.tuning.evaluate import Candidate, EvaluateFn, Evaluation
 
 _POLL_S = 0.1
+_REPORT_INTERVAL_S = 0.1
 
 
 class WorkerError(RuntimeError):
@@ -45,8 +46,15 @@ def _serve(pipe: Connection) -> None:
     # reported as the run's error instead.
     mujoco.set_mju_user_warning(lambda message: None)
 
+    last_sent = 0.0
+
     def report(fraction: float) -> None:
-        pipe.send(("progress", fraction))
+        # A few reports a second are plenty for a progress bar; each one wakes the parent.
+        nonlocal last_sent
+        now = time.monotonic()
+        if now - last_sent >= _REPORT_INTERVAL_S:
+            last_sent = now
+            pipe.send(("progress", fraction))
 
     try:
         while True:

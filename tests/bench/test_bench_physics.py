@@ -140,6 +140,43 @@ def test_simulate_wall_time_for_10_cycles():
     )
 
 
+def test_a_physics_check_in_its_child_process_start_to_result():
+    """What the designer's "Run physics check" waits for: a run in a child of the warm fork
+    server (``app.physics.job``), from start to the result, against the same ``simulate()`` in
+    this process (the work itself). The child must not import anything heavy first: its fork
+    server has MuJoCo and yourdfpy loaded."""
+    import threading
+
+    from app.physics import job
+
+    paper = plan(GaitParams())
+    settings = SimulationSettings()  # the check's defaults
+    job.warm_up()
+    simulate(paper, settings)  # this process warm too
+    in_child, in_process = [], []
+    for _ in range(REPEATS + 2):
+        done = threading.Event()
+        started = time.perf_counter()
+        run = job.start_simulation(paper, settings, on_done=lambda *_, done=done: done.set())
+        assert done.wait(120) and run.error is None, run.error
+        in_child.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        simulate(paper, settings)
+        in_process.append(time.perf_counter() - started)
+    print(
+        f"\nphysics check ({settings.cycles} cycles), start to result, median of {len(in_child)}:"
+        f"\n  in a child of the fork server  {1e3 * float(np.median(in_child)):7.1f} ms"
+        f"   (first {1e3 * in_child[0]:.1f} ms)"
+        f"\n  simulate() in this process     {1e3 * float(np.median(in_process)):7.1f} ms"
+        "  (baseline)"
+    )
+    _save(
+        "physics_check_start_to_result_s",
+        {"child": float(np.median(in_child)), "first": in_child[0],
+         "in_process": float(np.median(in_process))},
+    )  # fmt: skip
+
+
 def _variant(label: str, params: GaitParams | None = None, servo: dict | None = None, **settings):
     robot = default_robot()
     if servo:

@@ -27,7 +27,6 @@ RESULTS = Path(__file__).parent / "results"
 ROBOT = default_robot()
 TARGET_SPEEDUP = 1.8
 TUNING_BUDGET_S = 600.0
-THROUGHPUT_TRIALS = 10  # inside TPE's random start-up: both runs evaluate the same candidates
 
 
 def _save(name: str, data: dict) -> None:
@@ -38,18 +37,37 @@ def _save(name: str, data: dict) -> None:
     path.write_text(json.dumps(saved, indent=1) + "\n")
 
 
+def _throughput_candidates(spec) -> list[dict]:
+    """24 feasible candidates of about the same cost (the paper's period): an even load."""
+    start = spec.start_values()
+    return [
+        start | {"swing_height_m": swing, "duty": duty, "knee_sign": knees}
+        for swing in (0.01, 0.015, 0.02, 0.025)
+        for duty in (0.5, 0.55, 0.6)
+        for knees in ("as_built", "flipped")
+    ]
+
+
 def _evaluations_per_minute(tmp_path: Path, workers: int) -> tuple[float, float, list, float]:
-    """Physics evaluations (one world's simulation) per minute over the same 10 candidates."""
+    """Physics evaluations (one world's simulation) per minute over the same 24 candidates."""
     spec = make_spec(ROBOT, GaitParams())  # the defaults: 8 worlds of 4 cycles
     url = f"sqlite:///{tmp_path / f'throughput-{workers}.db'}"
-    run = TuningRun(spec, ROBOT, storage=url, trials=THROUGHPUT_TRIALS, workers=workers, seed=0)
+    candidates = _throughput_candidates(spec)
+    # Without the cut, both runs simulate every world of the same candidates: the same work.
+    run = TuningRun(
+        spec, ROBOT, storage=url, trials=len(candidates), workers=workers, seed=0, prune=False
+    )
+    for values in candidates:  # queued before the run's own start: these are evaluated
+        run.study.enqueue_trial(values)
     started = time.perf_counter()
     status = run.run()
     elapsed = time.perf_counter() - started
     trials = optuna.load_study(study_name=run.study_name, storage=url).get_trials()
-    simulations = sum(t.user_attrs.get("result", {}).get("simulations", 0) for t in trials)
-    driver_ms = 1e3 * status.driver_s / len(trials)
-    return 60.0 * simulations / elapsed, elapsed, [t.params for t in trials], driver_ms
+    done = [t for t in trials if t.state.is_finished()]
+    assert len(done) == len(candidates) and all(t.state.name == "COMPLETE" for t in done)
+    simulations = sum(t.user_attrs.get("result", {}).get("simulations", 0) for t in done)
+    driver_ms = 1e3 * status.driver_s / len(done)
+    return 60.0 * simulations / elapsed, elapsed, [t.params for t in done], driver_ms
 
 
 def test_tune_throughput_two_workers_against_one(tmp_path):
