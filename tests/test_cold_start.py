@@ -180,6 +180,41 @@ def test_a_busy_api_port_is_refused_before_the_designer_is_announced():
     )
 
 
+def test_a_busy_designer_port_is_refused_not_moved_to_the_next_one():
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        command = ["-m", "app", "serve", "--port", str(port), "--api-port", str(free_port())]
+        done = subprocess.run(
+            [sys.executable, *command, "--no-realtime"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    assert done.returncode == 2
+    assert "Trotter designer" not in done.stdout
+    assert done.stderr == (
+        f"trotter serve: error: the designer could not listen on 127.0.0.1:{port}: "
+        "Address already in use\n"
+    )
+
+
+def test_a_designer_whose_port_is_taken_meanwhile_refuses_to_start():
+    """Between the check and viser's bind another program can take the port: the designer
+    then stops the server viser moved elsewhere and says so, rather than run on another."""
+    from app.session import Session
+    from app.ui.designer import Designer
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(OSError, match=f"port {port} is in use"):
+            Designer(Session(), port=port, realtime=False)
+
+
 @pytest.fixture
 def robot_with_an_unreadable_link(tmp_path: Path) -> Path:
     """The built-in robot with one link's mass a word: its joints are fine, its links are not."""

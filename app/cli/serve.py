@@ -96,8 +96,9 @@ def _check_port(flag: str, port: int) -> None:
         raise UserError(f"{flag} {port}: must be 1-65535")
 
 
-def _check_api_port_free(host: str, port: int) -> None:
-    """Refuse a busy API port before the designer is announced (uvicorn binds it later)."""
+def _check_port_free(host: str, port: int, server: str) -> None:
+    """Refuse a busy port before the designer is announced: uvicorn binds the API's later, and
+    viser would quietly take the next free port instead of the one asked for."""
     try:
         family, kind, proto, _, address = socket.getaddrinfo(
             host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
@@ -107,7 +108,7 @@ def _check_api_port_free(host: str, port: int) -> None:
             probe.bind(address)
     except OSError as exc:
         raise UserError(
-            f"the API server could not listen on {host}:{port}: {exc.strerror or exc}"
+            f"the {server} could not listen on {host}:{port}: {exc.strerror or exc}"
         ) from None
 
 
@@ -133,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
     _check_token(args.token)
     params = gait_params_from_args(args)  # a mistake is refused before the servers load
     robot = robot_from_args(args)
-    _check_api_port_free(args.host, args.api_port)
+    _check_port_free(args.host, args.port, "designer")
+    _check_port_free(args.host, args.api_port, "API server")
 
     # Only what serves the page, before it; FastAPI and trimesh come once it is announced.
     from app.api.settings import ApiSettings

@@ -16,6 +16,7 @@ instead, with the commanded and planned body paths.
 
 from __future__ import annotations
 
+import errno
 import sys
 import threading
 import time
@@ -112,6 +113,10 @@ class Designer:
             self.access,
             lambda: viser.ViserServer(host=host, port=port, label="Trotter", verbose=False),
         )
+        if port and self.server.get_port() != port:  # viser moved on from a busy port
+            taken = self.server.get_port()
+            self.server.stop()
+            raise OSError(errno.EADDRINUSE, f"port {port} is in use (viser offered {taken})")
         # viser's event loop thread, which serialises and writes every message.
         self.websocket_threads = [t for t in threading.enumerate() if t not in before]
         self.server.gui.configure_theme(control_width="large", dark_mode=False)
