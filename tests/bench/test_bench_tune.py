@@ -1,5 +1,5 @@
-"""Tuner benchmarks: physics evaluations per minute with two workers against one, and a full
-tuning of the paper's robot at 0.1 m/s against the paper's gait and the 10 mm swing.
+"""Tuner benchmark: physics evaluations per minute with two workers against one. (The full
+tuning of the paper's robot, with its baselines, is ``test_bench_tuning_targets.py``.)
 
 Run with ``uv run pytest tests/bench --bench -s -k tune``. Figures are printed and saved to
 tests/bench/results/tune.json, each next to its baseline from the same run, with the load
@@ -9,7 +9,6 @@ average (the machine is shared: other work takes cores from the workers).
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from pathlib import Path
@@ -18,15 +17,12 @@ import optuna
 
 from app.gait import GaitParams
 from app.robot import default_robot
-from app.tuning.evaluate import Candidate, evaluate_gait
-from app.tuning.score import target_misses
 from app.tuning.spec import make_spec
 from app.tuning.tuner import TuningRun
 
 RESULTS = Path(__file__).parent / "results"
 ROBOT = default_robot()
 TARGET_SPEEDUP = 1.8
-TUNING_BUDGET_S = 600.0
 
 
 def _save(name: str, data: dict) -> None:
@@ -96,63 +92,3 @@ def test_tune_throughput_two_workers_against_one(tmp_path):
         },
     )
     assert speedup > 1.0
-
-
-def _baseline(spec, params: GaitParams) -> tuple[float, dict]:
-    candidate = Candidate(
-        -1, {}, params, None, ROBOT, spec.worlds, spec.simulation, spec.score,
-        spec.target_speed_mps,
-    )  # fmt: skip
-    evaluation = evaluate_gait(candidate, lambda fraction: None)
-    return evaluation.score, {**evaluation.figures, "outcome": evaluation.outcome}
-
-
-def test_tune_the_paper_robot_at_0_1_mps_within_ten_minutes(tmp_path):
-    import mujoco
-
-    mujoco.set_mju_user_warning(lambda message: None)
-    spec = make_spec(ROBOT, GaitParams())  # the defaults: 8 worlds, 4 cycles, worst world
-    load_before = os.getloadavg()[0]
-    started = time.perf_counter()
-    run = TuningRun(spec, ROBOT, storage=f"sqlite:///{tmp_path / 'paper.db'}", workers=2,
-                    timeout_s=TUNING_BUDGET_S - 60.0, seed=0)  # fmt: skip
-    status = run.run()
-    wall_s = time.perf_counter() - started
-    best = run.best()
-    assert best is not None and best.params is not None
-    paper_score, paper = _baseline(spec, GaitParams())
-    low_score, low = _baseline(spec, GaitParams(swing_height_m=0.01))
-    print(f"\n== tuning the paper's robot at 0.1 m/s (load average {load_before:.1f}) ==")
-    counts = (
-        f"{status.complete} complete, {status.fell} fell, {status.infeasible} infeasible, "
-        f"{status.failed} failed"
-    )
-    print(f"  {status.finished} trials in {wall_s:.0f} s ({counts})")
-    print(f"  tuned: trial {best.number}, {best.params.model_dump()}")
-    rows = ("score", *best.figures)
-    print(f"  {'worst world':<16} {'tuned':>10} {'paper 30 mm':>12} {'10 mm swing':>12}")
-    for name in rows:
-        tuned_value = best.score if name == "score" else best.figures[name]
-        values = (paper_score, low_score) if name == "score" else (paper[name], low[name])
-        print(f"  {name:<16} {tuned_value:>10.4g} {values[0]:>12.4g} {values[1]:>12.4g}")
-    misses = target_misses(best.figures)
-    print(f"  targets missed by the tuned gait: {misses or 'none'}")
-    _save(
-        "paper_robot",
-        {
-            "wall_s": wall_s,
-            "trials": status.finished,
-            "complete": status.complete,
-            "fell": status.fell,
-            "infeasible": status.infeasible,
-            "failed": status.failed,
-            "tuned": {"score": best.score, "figures": best.figures,
-                      "params": best.params.model_dump(mode="json")},
-            "paper_gait": {"score": paper_score, "figures": paper},
-            "swing_10mm": {"score": low_score, "figures": low},
-            "targets_missed": misses,
-            "load_average": load_before,
-        },
-    )  # fmt: skip
-    assert wall_s <= TUNING_BUDGET_S
-    assert best.score < min(paper_score, low_score) or math.isnan(low_score)
