@@ -28,7 +28,7 @@ from app.tuning.study import TrialRecord
 from app.tuning.tuner import TuningStatus
 from app.ui.physics_panel import PhysicsPanel
 from app.ui.tune_panel import IDLE_TEXT, TunePanel
-from app.ui.tune_setup import setup_from_display, tune_params
+from app.ui.tune_setup import YAW_RATE_SCALE, setup_from_display, setup_spec, tune_params
 from app.ui.tune_view import (
     GaitFigures,
     current_figures,
@@ -46,12 +46,14 @@ from tests.viser_client import try_to_set
 ROBOT = default_robot()
 PARAMS = tune_params(ROBOT)
 BY_FIELD = {p.field: p for p in PARAMS}
+PARAMS_KNEES = BY_FIELD["knee_sign"].choices
 TINY_API = {"trials": 2, "worlds": 1, "cycles": 1, "workers": 1, "free": ["swing_height", "duty"]}
 TUNING_TIMEOUT_S = 240.0
 
 
 def _display_setup(**changes):
     values = {
+        "start": GaitParams(),
         "target_speed_cm_s": 10.0,
         "free": {p.field: p.free_by_default for p in PARAMS},
         "bounds": {p.field: (p.default_low, p.default_high) for p in PARAMS},
@@ -97,12 +99,58 @@ def test_the_panel_offers_every_tunable_with_the_tuners_default_bounds_in_friend
 def test_the_default_setup_is_the_tuners_default_search():
     setup = _display_setup()
     assert search_space(ROBOT, setup.free, setup.bounds) == search_space(ROBOT)
+    assert setup.bounds["knee_sign"] == ("as_built", "flipped", "front_flipped", "hind_flipped")
     start = GaitParams()
-    spec = make_spec(ROBOT, start, free=setup.free, bounds=setup.bounds, worlds=1, cycles=1)
-    assert spec.key() == make_spec(ROBOT, start, worlds=1, cycles=1).key()  # the same study
+    spec = setup_spec(ROBOT, start, setup)
+    assert spec == make_spec(ROBOT, start)  # trotter tune's default spec, so its study
+    assert spec.default_study_name() == make_spec(ROBOT, start).default_study_name()
     assert setup.target_speed_mps == pytest.approx(0.1)
+    assert (setup.target_yaw_rate_rad_s, setup.target_lateral_speed_mps) == (0.0, 0.0)
     assert (setup.trials, setup.timeout_s, setup.workers) == (100, None, 2)
     assert (setup.worlds, setup.cycles, setup.seed) == (8, 4, 0)
+
+
+def test_the_turning_and_sideways_targets_default_to_the_gaits_own_command_exactly():
+    """A turning, sideways gait with flipped knees: the untouched setup is still the tuner's
+    default study, though its yaw rate in °/s (6 decimals) is not the SI value exactly."""
+    start = GaitParams(yaw_rate_rad_s=0.3, lateral_stride_m=0.0137, knee_sign=(-1, -1, -1, -1))
+    yaw_deg_s = round(0.3 * YAW_RATE_SCALE, 6)
+    assert yaw_deg_s / YAW_RATE_SCALE != 0.3  # so the panel must use the gait's own value
+    for shown in (None, yaw_deg_s):  # the control left as the panel showed it
+        setup = _display_setup(start=start, target_yaw_rate_deg_s=shown,
+                               target_lateral_speed_cm_s=1.37, worlds=1)  # fmt: skip
+        assert (setup.target_yaw_rate_rad_s, setup.target_lateral_speed_mps) == (0.3, 0.0137)
+        assert setup_spec(ROBOT, start, setup).key() == make_spec(ROBOT, start, worlds=1).key()
+    # Edited: the shown values in SI, which set the start's command.
+    setup = _display_setup(start=start, target_yaw_rate_deg_s=-20.0,
+                           target_lateral_speed_cm_s=-2.5, worlds=1, cycles=1)  # fmt: skip
+    assert setup.target_yaw_rate_rad_s == pytest.approx(math.radians(-20.0))
+    assert setup.target_lateral_speed_mps == pytest.approx(-0.025)
+    spec = setup_spec(ROBOT, start, setup)
+    assert spec.target_yaw_rate_rad_s == setup.target_yaw_rate_rad_s
+    assert spec.start.lateral_stride_m == pytest.approx(-0.025)  # × the 1 s period
+    # The panel's extremes are inside the tuner's limits.
+    edge = _display_setup(target_yaw_rate_deg_s=-343.77, worlds=1, cycles=1)
+    assert setup_spec(ROBOT, GaitParams(), edge).target_yaw_rate_rad_s == pytest.approx(-6.0, 1e-4)
+
+
+def test_the_knee_choices_ticked_are_the_choices_the_tuner_may_try():
+    untick = {"knee_sign": {"front_flipped": False, "hind_flipped": False}}
+    setup = _display_setup(choices=untick, worlds=1, cycles=1)
+    assert setup.bounds["knee_sign"] == ("as_built", "flipped")
+    spec = setup_spec(ROBOT, GaitParams(), setup)
+    # The same spec as the API's bounds {"knee_sign": [...]} and --bounds knees=as_built|flipped.
+    narrowed = make_spec(ROBOT, GaitParams(), bounds={"knees": ("as_built", "flipped")},
+                         worlds=1, cycles=1)  # fmt: skip
+    assert spec == narrowed and spec.key() != make_spec(ROBOT, GaitParams(), worlds=1).key()
+    assert {p.name: p for p in spec.free}["knee_sign"].choices == ("as_built", "flipped")
+    # Knees not free: its ticks do not matter.
+    free = {p.field: p.field in ("duty",) for p in PARAMS}
+    assert "knee_sign" not in _display_setup(free=free, choices=untick).bounds
+    # The current gait's choice may be the only one.
+    flipped = GaitParams(knee_sign=(-1, -1, -1, -1))
+    only = {"knee_sign": {"as_built": False, "front_flipped": False, "hind_flipped": False}}
+    assert _display_setup(start=flipped, choices=only).bounds["knee_sign"] == ("flipped",)
 
 
 def test_friendly_units_become_si_and_zero_means_no_limit():
@@ -134,6 +182,24 @@ def test_friendly_units_become_si_and_zero_means_no_limit():
         ({"minutes": -1.0}, "budget: minutes must be 0 (no limit) or more"),
         ({"workers": 0}, "workers: a whole number of at least 1"),
         ({"worlds": None}, "worlds: a whole number of at least 1"),
+        ({"target_yaw_rate_deg_s": 343.78}, "target yaw rate (°/s): from -343.77 to 343.77"),
+        ({"target_yaw_rate_deg_s": math.inf}, "target yaw rate (°/s): a number from -343.77"),
+        ({"target_lateral_speed_cm_s": -100.5}, "target lateral speed (cm/s): from -100 to 100"),
+        ({"start": GaitParams(lateral_stride_m=0.3, period_s=0.2)}, "target lateral speed"),
+        (
+            {"choices": {"knee_sign": {"as_built": False}}},
+            "Knees: the current gait's choice (as built) is not ticked: tick 'Try knees: as "
+            "built', or change the gait's knees",
+        ),
+        (
+            {"choices": {"knee_sign": dict.fromkeys(PARAMS_KNEES, False)}},
+            "Knees: tick at least one choice to try",
+        ),
+        (
+            {"start": GaitParams(knee_sign=(1, -1, 1, -1))},
+            "Knees: the current gait's choice (1,-1,1,-1) is none of the choices: change the "
+            "gait's knees, or untick 'Free: Knees'",
+        ),
     ],
 )
 def test_a_bad_control_is_refused_in_one_line_naming_it(changes, message):
@@ -389,22 +455,56 @@ def test_a_tuning_started_through_the_api_shows_and_is_applied_and_saved_in_the_
     assert document["source"]["trial"] == best.number
 
 
+def test_the_turning_and_sideways_targets_follow_the_gaits_command_until_edited(panel, session):
+    c = panel.controls
+    assert (c.target_yaw_rate.value, c.target_lateral_speed.value) == (0.0, 0.0)
+    assert c.target_yaw_rate.label == "Target yaw rate (°/s)"
+    assert c.target_lateral_speed.label == "Target lateral speed (cm/s)"
+    session.update(yaw_rate_rad_s=0.2, lateral_stride_m=0.02)
+    assert c.target_yaw_rate.value == round(math.degrees(0.2), 6)
+    assert c.target_lateral_speed.value == 2.0
+    c.target_yaw_rate.value = 5.0  # edited: it stays
+    session.update(yaw_rate_rad_s=0.3, lateral_stride_m=0.03)
+    assert (c.target_yaw_rate.value, c.target_lateral_speed.value) == (5.0, 3.0)
+    setup = panel.setup()
+    assert setup.target_yaw_rate_rad_s == pytest.approx(math.radians(5.0))
+    assert setup.target_lateral_speed_mps == 0.03  # the gait's own, exactly
+    assert [b.label for b in c.choices["knee_sign"].values()] == [
+        "Try knees: as built", "Try knees: flipped", "Try knees: front flipped",
+        "Try knees: hind flipped",
+    ]  # fmt: skip
+    assert all(b.value and b.visible for b in c.choices["knee_sign"].values())
+
+
 def test_a_tuning_started_in_the_panel_is_the_sessions_that_the_api_reports(panel, session):
     c = panel.controls
     c.free["duty"].value = True
     c.bounds["duty"].value = (60.0, 70.0)  # the start's 50 % is outside: refused, not started
     assert panel.start() is None
     assert "**Not started:** duty: the start value 0.5 is outside the bounds" in c.message.content
+    c.bounds["duty"].value = (50.0, 70.0)
+    c.choices["knee_sign"]["as_built"].value = False  # the start's knees: refused too
+    assert panel.start() is None
+    assert c.message.content.startswith(
+        "**Not started:** Knees: the current gait's choice (as built) is not ticked"
+    )
     assert session.loaded_tuning is None or session.tuning.current is None
     assert not c.start.disabled and c.status.content == IDLE_TEXT
 
-    c.bounds["duty"].value = (50.0, 70.0)
     _tiny(panel, 1)
+    c.free["knee_sign"].value = True
+    c.choices["knee_sign"]["as_built"].value = True
+    c.choices["knee_sign"]["hind_flipped"].value = False
     c.target_speed.value = 8.0
+    c.target_yaw_rate.value = 3.0
+    c.target_lateral_speed.value = -0.5
     run = panel.start()
     assert run is not None and session.tuning.current is run and c.message.content == ""
     assert run.spec.target_speed_mps == pytest.approx(0.08)
-    assert [p.name for p in run.spec.free] == ["swing_height_m", "duty"]
+    assert run.spec.target_yaw_rate_rad_s == pytest.approx(math.radians(3.0))
+    assert run.spec.target_lateral_speed_mps == pytest.approx(-0.005)
+    assert [p.name for p in run.spec.free] == ["swing_height_m", "duty", "knee_sign"]
+    assert run.spec.free[2].choices == ("as_built", "flipped", "front_flipped")
     assert (len(run.spec.worlds), run.spec.simulation.cycles, run.workers) == (1, 1, 1)
     client = TestClient(create_app(session, ApiSettings()))
     assert client.get("/api/tune").json()["study"] == run.study_name

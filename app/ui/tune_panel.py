@@ -1,14 +1,15 @@
 """The designer's "Tune" panel: the physics tuner (``app.tuning``) on the session's gait.
 
-It sets the target speed, which parameters are free and within what bounds (in the units of the
-gait sliders), the budget (trials and minutes) and the workers, then starts the session's one
-tuning (``Session.tuning``, the same ``TuningManager`` the API's ``/api/tune`` routes use, so a
-tuning started there shows here too). Start and Stop, a progress bar with the best score so
-far, the best gait's figures beside the current gait's, a uPlot chart of every trial's score
-and the best so far, and the speed against roll trade-off of the finished trials (the tuner
-optimises one scalar score: see ``app.ui.tune_view``). "Apply" moves the sliders to the best
-gait and runs it in the physics check panel with the simulated robot shown; "Save as preset"
-keeps it with its figures.
+It sets the targets (speed, yaw rate and lateral speed; the yaw rate and lateral speed follow
+the gait's own command until edited), which parameters are free and within what bounds (in the
+units of the gait sliders; for the knees, which choices to try), the budget (trials and
+minutes) and the workers, then starts the session's one tuning (``Session.tuning``, the same
+``TuningManager`` the API's ``/api/tune`` routes use, so a tuning started there shows here
+too). Start and Stop, a progress bar with the best score so far, the best gait's figures beside
+the current gait's, a uPlot chart of every trial's score and the best so far, and the speed
+against roll trade-off of the finished trials (the tuner optimises one scalar score: see
+``app.ui.tune_view``). "Apply" moves the sliders to the best gait and runs it in the physics
+check panel with the simulated robot shown; "Save as preset" keeps it with its figures.
 
 A thread reads the tuning's status twice a second (the study's trials only when one more has
 finished); the evaluations themselves run in worker processes, never in the designer. Like
@@ -33,10 +34,16 @@ from app.ui.tune_setup import (
     DEFAULT_CYCLES,
     DEFAULT_TRIALS,
     DEFAULT_WORLDS,
+    LATERAL_SPEED_SCALE,
+    MAX_TARGET_LATERAL_SPEED_MPS,
+    MAX_TARGET_YAW_RATE_RAD_S,
+    YAW_RATE_SCALE,
     TuneParam,
     TuneSetup,
     apply_best,
     available_cores,
+    command_display,
+    display_limit,
     save_best_preset,
     setup_from_display,
     start_tuning,
@@ -74,7 +81,10 @@ class TuneControls:
     """The panel's GUI handles."""
 
     target_speed: viser.GuiNumberHandle
+    target_yaw_rate: viser.GuiNumberHandle  # °/s
+    target_lateral_speed: viser.GuiNumberHandle  # cm/s
     free: dict[str, viser.GuiCheckboxHandle]  # by GaitParams field
+    choices: dict[str, dict[str, viser.GuiCheckboxHandle]]  # by field, then choice
     bounds: dict[str, viser.GuiMultiSliderHandle]  # by GaitParams field, display units
     trials: viser.GuiNumberHandle
     minutes: viser.GuiNumberHandle
@@ -101,27 +111,60 @@ def _points(color: str, size: float = 6.0) -> uplot.Series_Points:
 
 
 def build_tune_controls(
-    server: viser.ViserServer, params: tuple[TuneParam, ...], target_speed_cm_s: float
+    server: viser.ViserServer, params: tuple[TuneParam, ...], gait: GaitParams
 ) -> TuneControls:
+    """The panel's controls; the targets start at ``gait``'s speed and command."""
+    yaw_deg_s, lateral_cm_s = command_display(gait)
     with server.gui.add_folder("Tune", expand_by_default=False):
         target_speed = server.gui.add_number(
             "Target speed (cm/s)",
-            round(target_speed_cm_s, 2),
+            round(100.0 * gait.body_speed_mps, 2),
             min=0.1,
             max=200.0,
             step=0.1,
             hint="The body speed to tune for; the stride is target speed × period",
         )
+        yaw_limit = display_limit(MAX_TARGET_YAW_RATE_RAD_S, YAW_RATE_SCALE)
+        target_yaw_rate = server.gui.add_number(
+            "Target yaw rate (°/s)",
+            yaw_deg_s,
+            min=-yaw_limit,
+            max=yaw_limit,
+            step=0.1,
+            hint="The turn rate to tune for, > 0 to the left; default: the gait's own",
+        )
+        lateral_limit = display_limit(MAX_TARGET_LATERAL_SPEED_MPS, LATERAL_SPEED_SCALE)
+        target_lateral_speed = server.gui.add_number(
+            "Target lateral speed (cm/s)",
+            lateral_cm_s,
+            min=-lateral_limit,
+            max=lateral_limit,
+            step=0.1,
+            hint="The sideways speed to tune for, > 0 to the left; the lateral stride is it × "
+            "period; default: the gait's own",
+        )
         free: dict[str, viser.GuiCheckboxHandle] = {}
+        choices: dict[str, dict[str, viser.GuiCheckboxHandle]] = {}
         bounds: dict[str, viser.GuiMultiSliderHandle] = {}
         with server.gui.add_folder("Free parameters and bounds"):
             for p in params:
                 free[p.field] = server.gui.add_checkbox(
                     p.free_label,
                     p.free_by_default,
-                    hint="Try each choice" if p.is_choice else "Tune it within the bounds below",
+                    hint="Try the choices ticked below"
+                    if p.is_choice
+                    else "Tune it within the bounds below",
                 )
                 if p.is_choice:
+                    choices[p.field] = {
+                        choice: server.gui.add_checkbox(
+                            p.choice_label(choice),
+                            True,
+                            visible=p.free_by_default,
+                            hint="The tuner may try it; the current gait's must be ticked",
+                        )
+                        for choice in p.choices
+                    }
                     continue
                 bounds[p.field] = server.gui.add_multi_slider(
                     p.bounds_label,
@@ -229,7 +272,10 @@ def build_tune_controls(
         )
     return TuneControls(
         target_speed=target_speed,
+        target_yaw_rate=target_yaw_rate,
+        target_lateral_speed=target_lateral_speed,
         free=free,
+        choices=choices,
         bounds=bounds,
         trials=trials,
         minutes=minutes,
@@ -284,9 +330,8 @@ class TunePanel:
         self._on_preset_saved = on_preset_saved
         self.params = tune_params(session.robot)
         self._by_field = {p.field: p for p in self.params}
-        self.controls = build_tune_controls(
-            server, self.params, 100.0 * session.params.body_speed_mps
-        )
+        self.controls = build_tune_controls(server, self.params, session.params)
+        self._command_shown = command_display(session.params)  # the targets' defaults
         self._lock = threading.RLock()
         self._run: TuningRun | None = None  # the run shown
         self._status: TuningStatus | None = None
@@ -309,6 +354,8 @@ class TunePanel:
             def on_free(_: viser.GuiEvent, name: str = name, box: Any = box) -> None:
                 if name in self.controls.bounds:
                     self.controls.bounds[name].visible = bool(box.value)
+                for choice in self.controls.choices.get(name, {}).values():
+                    choice.visible = bool(box.value)
 
             box.on_update(on_free)
 
@@ -343,8 +390,15 @@ class TunePanel:
         c = self.controls
         return setup_from_display(
             self.params,
+            start=self.session.params,
             target_speed_cm_s=c.target_speed.value,
+            target_yaw_rate_deg_s=c.target_yaw_rate.value,
+            target_lateral_speed_cm_s=c.target_lateral_speed.value,
             free={name: bool(box.value) for name, box in c.free.items()},
+            choices={
+                name: {choice: bool(box.value) for choice, box in boxes.items()}
+                for name, boxes in c.choices.items()
+            },
             bounds={
                 name: (float(slider.value[0]), float(slider.value[-1]))
                 for name, slider in c.bounds.items()
@@ -533,7 +587,25 @@ class TunePanel:
                 _set(self.controls.values, "content", values)
 
     def _on_session_change(self, _change: SessionChange) -> None:
+        self._follow_command()
         self._redraw_figures()
+
+    def _follow_command(self) -> None:
+        """The yaw rate and lateral speed targets take the gait's new command, unless edited."""
+        c = self.controls
+        handles = (c.target_yaw_rate, c.target_lateral_speed)
+        limits = (
+            display_limit(MAX_TARGET_YAW_RATE_RAD_S, YAW_RATE_SCALE),
+            display_limit(MAX_TARGET_LATERAL_SPEED_MPS, LATERAL_SPEED_SCALE),
+        )
+        with self._lock:
+            followed = list(self._command_shown)
+            for k, new in enumerate(command_display(self.session.params)):
+                handle, old = handles[k], followed[k]
+                if new != old and handle.value == old and abs(new) <= limits[k]:
+                    handle.value = new  # type: ignore[misc]  # viser's setter
+                    followed[k] = new
+            self._command_shown = (followed[0], followed[1])
 
     def _on_physics_result(self, _result: PhysicsResult) -> None:
         self._redraw_figures()

@@ -1,17 +1,20 @@
 """What the designer's Tune panel starts, applies and saves, without the GUI.
 
 A tuning starts through ``Session.tuning`` as ``POST /api/tune/start`` does (``make_spec`` from
-the session's robot and gait, then ``TuningManager.start``), from free parameters and bounds in
-friendly units and a budget. "Apply" makes the best gait the session's, as
-``POST /api/tune/apply`` does. "Save as preset" writes the best gait through ``app.presets``
-with its figures and source (``app.tuning.preset``, as ``trotter tune`` does), and never
-replaces a preset that exists.
+the session's robot and gait, then ``TuningManager.start``), from the targets (speed, yaw rate,
+lateral speed), free parameters and bounds in friendly units and a budget. "Apply" makes the
+best gait the session's, as ``POST /api/tune/apply`` does. "Save as preset" writes the best gait
+through ``app.presets`` with its figures and source (``app.tuning.preset``, as ``trotter tune``
+does), and never replaces a preset that exists.
 
 The tunable parameters are the tuner's own (``app.tuning.space.tunables``: every scalar gait
 field but the command, which the targets set, plus the knee branch and the speed gain); each
 is shown in the unit of its gait slider (cm, s, %, °/s), with the tuner's default bounds as the
-start of its range slider; the knee branch is a tick alone (free: every default choice). Bad
-values raise ``TuningError`` with one line naming the control.
+start of its range slider; the knee branch has a tick per choice instead (the choices it may
+try, passed as ``--bounds knees=…`` would be). Left as shown, the setup is exactly
+``trotter tune``'s default (the same spec, so the same study): the targets default to the start
+gait's own command, taken at full precision. Bad values raise ``TuningError`` with one line
+naming the control.
 """
 
 from __future__ import annotations
@@ -22,13 +25,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from app.gait import GaitParams
 from app.presets import PresetError, list_presets, save_preset
 from app.robot import Robot
-from app.tuning.space import TuningError, default_bounds, default_free, short_name, tunables
+from app.tuning.space import (
+    Bounds,
+    TuningError,
+    default_bounds,
+    default_free,
+    encode_value,
+    short_name,
+    tunables,
+)
 from app.ui.controls import GAIT_FIELDS
 
 if TYPE_CHECKING:
     from app.session import Session
+    from app.tuning.spec import TuningSpec
     from app.tuning.study import TrialRecord
     from app.tuning.tuner import TuningRun
 
@@ -38,6 +51,11 @@ DEFAULT_TRIALS = 100
 DEFAULT_WORLDS = 8  # app.tuning.spec's defaults, without importing it (it loads the physics)
 DEFAULT_CYCLES = 4
 MAX_TARGET_SPEED_CM_S = 200.0  # the tuner's 2 m/s
+# The tuner's limits of the turning and sideways targets (TuningSpec), and their display units.
+MAX_TARGET_YAW_RATE_RAD_S = 6.0
+MAX_TARGET_LATERAL_SPEED_MPS = 1.0
+YAW_RATE_SCALE = 180.0 / math.pi  # °/s per rad/s, as the gait's yaw rate slider
+LATERAL_SPEED_SCALE = 100.0  # cm/s per m/s
 
 
 def available_cores() -> int:
@@ -62,7 +80,7 @@ class TuneParam:
     default_high: float
     integer: bool
     free_by_default: bool
-    choices: tuple[str, ...] = ()  # a choice (the knee branch): no range, every default choice
+    choices: tuple[str, ...] = ()  # a choice (the knee branch): a tick per choice, no range
 
     @property
     def is_choice(self) -> bool:
@@ -82,6 +100,10 @@ class TuneParam:
         """ "Swing height bounds (cm)"; a label without a unit gets none."""
         unit = self.label[len(self.name) :].strip()
         return f"{self.name} bounds {unit}".rstrip()
+
+    def choice_label(self, choice: str) -> str:
+        """ "Try knees: front flipped": the tick that lets the tuner try ``choice``."""
+        return f"Try {self.name.lower()}: {choice.replace('_', ' ')}"
 
     def to_si(self, shown: float) -> float:
         value = shown / self.scale
@@ -153,7 +175,10 @@ class TuneSetup:
 
     target_speed_mps: float
     free: tuple[str, ...]  # GaitParams fields
-    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)  # by field, SI
+    # By field: (low, high) in SI units, or a choice's ticked choices.
+    bounds: dict[str, Bounds] = field(default_factory=dict)
+    target_yaw_rate_rad_s: float = 0.0
+    target_lateral_speed_mps: float = 0.0
     trials: int | None = DEFAULT_TRIALS
     timeout_s: float | None = None
     workers: int = 1
@@ -168,12 +193,62 @@ def _whole(value: float | None, what: str, minimum: int) -> int:
     return int(value)
 
 
+def command_display(gait: GaitParams) -> tuple[float, float]:
+    """The gait's own yaw rate (°/s) and lateral speed (cm/s): the targets' defaults, shown."""
+    return (
+        round(gait.yaw_rate_rad_s * YAW_RATE_SCALE, 6),
+        round(gait.lateral_speed_mps * LATERAL_SPEED_SCALE, 6),
+    )
+
+
+def display_limit(limit_si: float, scale: float) -> float:
+    """A target's limit in display units, rounded inwards to 0.01."""
+    return math.floor(limit_si * scale * 100) / 100
+
+
+def _target(
+    shown: float | None, own_si: float, own_shown: float, scale: float, limit_si: float, what: str
+) -> float:
+    """A target in SI from its control; the start gait's own value exactly if it shows that."""
+    limit = display_limit(limit_si, scale)
+    if shown is None or not math.isfinite(shown):
+        raise TuningError(f"{what}: a number from {-limit:g} to {limit:g}")
+    value_si = own_si if shown == own_shown else shown / scale
+    if not -limit_si <= value_si <= limit_si:
+        raise TuningError(f"{what}: from {-limit:g} to {limit:g}")
+    return value_si
+
+
+def _ticked_choices(p: TuneParam, ticked: dict[str, bool], start: GaitParams) -> tuple[str, ...]:
+    """The choices ticked for ``p`` (all unless unticked), which hold the start gait's."""
+    chosen = tuple(choice for choice in p.choices if ticked.get(choice, True))
+    if not chosen:
+        raise TuningError(f"{p.name}: tick at least one choice to try")
+    own = encode_value(p.field, getattr(start, p.field))
+    if own in chosen:
+        return chosen
+    what = f"{p.name}: the current gait's choice ({str(own).replace('_', ' ')})"
+    if own in p.choices:
+        raise TuningError(
+            f"{what} is not ticked: tick {p.choice_label(str(own))!r}, or change the gait's "
+            f"{p.name.lower()}"
+        )
+    raise TuningError(
+        f"{what} is none of the choices: change the gait's {p.name.lower()}, or untick "
+        f"{p.free_label!r}"
+    )
+
+
 def setup_from_display(
     params: tuple[TuneParam, ...],
     *,
+    start: GaitParams,
     target_speed_cm_s: float | None,
     free: dict[str, bool],
     bounds: dict[str, tuple[float, float]],
+    target_yaw_rate_deg_s: float | None = None,
+    target_lateral_speed_cm_s: float | None = None,
+    choices: dict[str, dict[str, bool]] | None = None,
     trials: float | None,
     minutes: float | None,
     workers: float | None,
@@ -183,7 +258,10 @@ def setup_from_display(
 ) -> TuneSetup:
     """The setup from the panel's values (display units; ``trials`` and ``minutes`` 0: no limit).
 
-    Raises ``TuningError`` with one line naming the control that is wrong.
+    ``start``: the gait the tuning starts from (the session's). The yaw rate and lateral
+    speed targets default (None) to its own command; ``choices``: by field, the ticked choices
+    of a choice parameter (a choice left out is ticked). Raises ``TuningError`` with one line
+    naming the control that is wrong.
     """
     if (
         target_speed_cm_s is None
@@ -191,12 +269,30 @@ def setup_from_display(
         or not 0.0 < target_speed_cm_s <= MAX_TARGET_SPEED_CM_S
     ):
         raise TuningError(f"target speed (cm/s): above 0 and at most {MAX_TARGET_SPEED_CM_S:g}")
+    own_yaw_deg_s, own_lateral_cm_s = command_display(start)
+    yaw_rate_rad_s = _target(
+        own_yaw_deg_s if target_yaw_rate_deg_s is None else target_yaw_rate_deg_s,
+        start.yaw_rate_rad_s,
+        own_yaw_deg_s,
+        YAW_RATE_SCALE,
+        MAX_TARGET_YAW_RATE_RAD_S,
+        "target yaw rate (°/s)",
+    )
+    lateral_speed_mps = _target(
+        own_lateral_cm_s if target_lateral_speed_cm_s is None else target_lateral_speed_cm_s,
+        start.lateral_speed_mps,
+        own_lateral_cm_s,
+        LATERAL_SPEED_SCALE,
+        MAX_TARGET_LATERAL_SPEED_MPS,
+        "target lateral speed (cm/s)",
+    )
     chosen = [p for p in params if free.get(p.field, False)]
     if not chosen:
         raise TuningError("free parameters: tick at least one")
-    spans: dict[str, tuple[float, float]] = {}
+    spans: dict[str, Bounds] = {}
     for p in chosen:
         if p.is_choice:
+            spans[p.field] = _ticked_choices(p, (choices or {}).get(p.field, {}), start)
             continue
         low, high = bounds.get(p.field, (p.default_low, p.default_high))
         if not (math.isfinite(low) and math.isfinite(high)) or not low < high:
@@ -209,6 +305,8 @@ def setup_from_display(
         target_speed_mps=target_speed_cm_s / 100.0,
         free=tuple(p.field for p in chosen),
         bounds=spans,
+        target_yaw_rate_rad_s=yaw_rate_rad_s,
+        target_lateral_speed_mps=lateral_speed_mps,
         trials=trial_count or None,
         timeout_s=60.0 * minutes if minutes > 0 else None,
         workers=_whole(workers, "workers", 1),
@@ -218,24 +316,30 @@ def setup_from_display(
     )
 
 
-def start_tuning(session: Session, setup: TuneSetup) -> TuningRun:
-    """Start ``setup`` from the session's gait and robot on ``session.tuning`` (the same path as
-    ``POST /api/tune/start``, in the server's default storage). Raises ``TuningError``, or
-    ``TuningBusyError`` while a tuning runs."""
+def setup_spec(robot: Robot, start: GaitParams, setup: TuneSetup) -> TuningSpec:
+    """What ``setup`` tunes from ``start`` on ``robot``: ``make_spec`` as the API calls it."""
     from app.tuning.spec import make_spec
 
-    spec = make_spec(
-        session.robot,
-        session.params,
+    return make_spec(
+        robot,
+        start,
         target_speed_mps=setup.target_speed_mps,
+        target_lateral_speed_mps=setup.target_lateral_speed_mps,
+        target_yaw_rate_rad_s=setup.target_yaw_rate_rad_s,
         free=setup.free,
         bounds=setup.bounds,
         worlds=setup.worlds,
         world_seed=setup.seed,
         cycles=setup.cycles,
     )
+
+
+def start_tuning(session: Session, setup: TuneSetup) -> TuningRun:
+    """Start ``setup`` from the session's gait and robot on ``session.tuning`` (the same path as
+    ``POST /api/tune/start``, in the server's default storage). Raises ``TuningError``, or
+    ``TuningBusyError`` while a tuning runs."""
     return session.tuning.start(
-        spec,
+        setup_spec(session.robot, session.params, setup),
         workers=setup.workers,
         trials=setup.trials,
         timeout_s=setup.timeout_s,
