@@ -1,9 +1,12 @@
 """The designer's Tune panel in real headless Chromium: a tiny real tuning (two trials, one world
-of one cycle, one worker, swing height and duty free) set up and started in the page, its
+of one cycle, one worker, swing height and duty free, a slow turn and sideways drift as targets)
+set up and started in the page, after a refusal of knee choices that leave out the gait's; its
 progress shown there, then Apply: the gait sliders move to the tuned values and the physics
 check runs the tuned gait with the simulated robot shown."""
 
 from __future__ import annotations
+
+import math
 
 import pytest
 
@@ -51,6 +54,17 @@ def test_start_a_tiny_tuning_follow_it_and_apply_it_in_the_page(chromium):
         page.get_by_text("Tune", exact=True).click()
         page.get_by_text("Worlds and seed", exact=True).click()
 
+        # Knee choices without the gait's own (as built): refused in one line, nothing started.
+        page.get_by_text("Try knees: as built", exact=True).click()
+        wait_until(lambda: not c.choices["knee_sign"]["as_built"].value, what="as built unticked")
+        page.get_by_role("button", name="Start tuning").click()
+        page.get_by_text(
+            "Knees: the current gait's choice (as built) is not ticked", exact=False
+        ).wait_for()
+        assert session.loaded_tuning is None or session.tuning.current is None
+
+        _type(page, "Target yaw rate (°/s)", "2")
+        _type(page, "Target lateral speed (cm/s)", "0.5")
         _type(page, "Budget: trials (0: no limit)", "2")
         _type(page, "Workers (parallel evaluations)", "1")
         _type(page, "Perturbed worlds per trial", "1")
@@ -68,6 +82,11 @@ def test_start_a_tiny_tuning_follow_it_and_apply_it_in_the_page(chromium):
             what="swing height and duty free",
         )
         assert not page.get_by_text("Period bounds (s)").is_visible()  # hidden with its box
+        assert not page.get_by_text("Try knees: flipped", exact=True).is_visible()
+        wait_until(
+            lambda: (c.target_yaw_rate.value, c.target_lateral_speed.value) == (2.0, 0.5),
+            what="the turning and sideways targets on the server",
+        )
 
         page.get_by_role("button", name="Start tuning").click()
         # Progress while it runs: trials done against the budget, the bar moving.
@@ -77,6 +96,9 @@ def test_start_a_tiny_tuning_follow_it_and_apply_it_in_the_page(chromium):
         )
         run = session.tuning.current
         assert run is not None and not run.running
+        assert run.spec.target_yaw_rate_rad_s == pytest.approx(math.radians(2.0))
+        assert run.spec.target_lateral_speed_mps == pytest.approx(0.005)
+        assert "knee_sign" not in [p.name for p in run.spec.free]
         status = run.status()
         assert status.finished == 2 and status.error is None
         text = page.inner_text("body")
