@@ -121,6 +121,11 @@ def test_the_turning_and_sideways_targets_default_to_the_gaits_own_command_exact
                                target_lateral_speed_cm_s=1.37, worlds=1)  # fmt: skip
         assert (setup.target_yaw_rate_rad_s, setup.target_lateral_speed_mps) == (0.3, 0.0137)
         assert setup_spec(ROBOT, start, setup).key() == make_spec(ROBOT, start, worlds=1).key()
+    # Nor is a speed of 7.78 cm/s 0.07 m / 0.9 s: the untouched target speed is the gait's too.
+    slow = start.updated(stride_m=0.07, period_s=0.9)
+    setup = _display_setup(start=slow, target_speed_cm_s=7.78, worlds=1)
+    assert setup.target_speed_mps == slow.body_speed_mps != 0.0778
+    assert setup_spec(ROBOT, slow, setup).key() == make_spec(ROBOT, slow, worlds=1).key()
     # Edited: the shown values in SI, which set the start's command.
     setup = _display_setup(start=start, target_yaw_rate_deg_s=-20.0,
                            target_lateral_speed_cm_s=-2.5, worlds=1, cycles=1)  # fmt: skip

@@ -46,6 +46,7 @@ from app.ui.tune_setup import (
     display_limit,
     save_best_preset,
     setup_from_display,
+    speed_display,
     start_tuning,
     tune_params,
 )
@@ -118,7 +119,7 @@ def build_tune_controls(
     with server.gui.add_folder("Tune", expand_by_default=False):
         target_speed = server.gui.add_number(
             "Target speed (cm/s)",
-            round(100.0 * gait.body_speed_mps, 2),
+            speed_display(gait),
             min=0.1,
             max=200.0,
             step=0.1,

@@ -193,6 +193,11 @@ def _whole(value: float | None, what: str, minimum: int) -> int:
     return int(value)
 
 
+def speed_display(gait: GaitParams) -> float:
+    """The gait's own speed (cm/s) as the target speed control shows it to begin with."""
+    return round(100.0 * gait.body_speed_mps, 2)
+
+
 def command_display(gait: GaitParams) -> tuple[float, float]:
     """The gait's own yaw rate (°/s) and lateral speed (cm/s): the targets' defaults, shown."""
     return (
@@ -259,7 +264,8 @@ def setup_from_display(
     """The setup from the panel's values (display units; ``trials`` and ``minutes`` 0: no limit).
 
     ``start``: the gait the tuning starts from (the session's). The yaw rate and lateral
-    speed targets default (None) to its own command; ``choices``: by field, the ticked choices
+    speed targets default (None) to its own command; a target that shows the gait's own value
+    is that value exactly; ``choices``: by field, the ticked choices
     of a choice parameter (a choice left out is ticked). Raises ``TuningError`` with one line
     naming the control that is wrong.
     """
@@ -302,7 +308,9 @@ def setup_from_display(
     if minutes is None or not math.isfinite(minutes) or minutes < 0:
         raise TuningError("budget: minutes must be 0 (no limit) or more")
     return TuneSetup(
-        target_speed_mps=target_speed_cm_s / 100.0,
+        target_speed_mps=start.body_speed_mps
+        if target_speed_cm_s == speed_display(start)
+        else target_speed_cm_s / 100.0,
         free=tuple(p.field for p in chosen),
         bounds=spans,
         target_yaw_rate_rad_s=yaw_rate_rad_s,
