@@ -27,7 +27,7 @@ from app.tuning.spec import make_spec
 from app.tuning.study import TrialRecord
 from app.tuning.tuner import TuningStatus
 from app.ui.physics_panel import PhysicsPanel
-from app.ui.tune_panel import IDLE_TEXT, TunePanel
+from app.ui.tune_panel import IDLE_TEXT, TunePanel, build_tune_controls
 from app.ui.tune_setup import YAW_RATE_SCALE, setup_from_display, setup_spec, tune_params
 from app.ui.tune_view import (
     GaitFigures,
@@ -479,6 +479,19 @@ def test_the_turning_and_sideways_targets_follow_the_gaits_command_until_edited(
         "Try knees: hind flipped",
     ]  # fmt: skip
     assert all(b.value and b.visible for b in c.choices["knee_sign"].values())
+
+
+def test_a_gait_beyond_the_tuners_targets_starts_the_panel_at_their_nearest():
+    """A backward gait, sideways faster than 1 m/s: the designer still starts (viser refuses
+    an input's first value outside its range)."""
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        gait = GaitParams(stride_m=-0.05, lateral_stride_m=0.3, period_s=0.2, yaw_rate_rad_s=-6)
+        c = build_tune_controls(server, PARAMS, gait)
+        assert c.target_speed.value == 0.1 and c.target_lateral_speed.value == 100.0
+        assert c.target_yaw_rate.value == -343.77
+    finally:
+        server.stop()
 
 
 def test_a_tuning_started_in_the_panel_is_the_sessions_that_the_api_reports(panel, session):

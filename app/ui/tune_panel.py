@@ -111,6 +111,12 @@ def _points(color: str, size: float = 6.0) -> uplot.Series_Points:
     return uplot.Series_Points(show=True, size=size, stroke=color, fill=color)
 
 
+def _within(shown: float, low: float, high: float) -> float:
+    """A target's first value inside its input's range (viser refuses one outside): a gait
+    that walks backward, or sideways faster than the tuner's limit, starts at the nearest."""
+    return min(max(shown, low), high)
+
+
 def build_tune_controls(
     server: viser.ViserServer, params: tuple[TuneParam, ...], gait: GaitParams
 ) -> TuneControls:
@@ -119,7 +125,7 @@ def build_tune_controls(
     with server.gui.add_folder("Tune", expand_by_default=False):
         target_speed = server.gui.add_number(
             "Target speed (cm/s)",
-            speed_display(gait),
+            _within(speed_display(gait), 0.1, 200.0),
             min=0.1,
             max=200.0,
             step=0.1,
@@ -128,7 +134,7 @@ def build_tune_controls(
         yaw_limit = display_limit(MAX_TARGET_YAW_RATE_RAD_S, YAW_RATE_SCALE)
         target_yaw_rate = server.gui.add_number(
             "Target yaw rate (°/s)",
-            yaw_deg_s,
+            _within(yaw_deg_s, -yaw_limit, yaw_limit),
             min=-yaw_limit,
             max=yaw_limit,
             step=0.1,
@@ -137,7 +143,7 @@ def build_tune_controls(
         lateral_limit = display_limit(MAX_TARGET_LATERAL_SPEED_MPS, LATERAL_SPEED_SCALE)
         target_lateral_speed = server.gui.add_number(
             "Target lateral speed (cm/s)",
-            lateral_cm_s,
+            _within(lateral_cm_s, -lateral_limit, lateral_limit),
             min=-lateral_limit,
             max=lateral_limit,
             step=0.1,
