@@ -29,12 +29,14 @@ def _own(designer: Designer, name: str = "127.0.0.1") -> str:
 
 
 @contextmanager
-def remote_designer(session: Session, token: str = "right-token") -> Iterator[Designer]:
+def remote_designer(
+    session: Session, token: str = "right-token", **settings_fields
+) -> Iterator[Designer]:
     """A designer bound to every address (reached here through 127.0.0.1), with a token."""
     from app.api.deps import ApiSettings
 
     port = free_port()
-    settings = ApiSettings.for_host("0.0.0.0", token=token, designer_port=port)
+    settings = ApiSettings.for_host("0.0.0.0", token=token, designer_port=port, **settings_fields)
     designer = Designer(session, host="0.0.0.0", port=port, settings=settings, realtime=False)
     try:
         yield designer

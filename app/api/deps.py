@@ -3,6 +3,7 @@ guard."""
 
 from __future__ import annotations
 
+import math
 import secrets
 from typing import Annotated
 
@@ -41,6 +42,7 @@ CHANGE_RESPONSES: dict[int | str, dict] = {
     **OPEN_RESPONSES,
     401: error("This server needs 'Authorization: Bearer <token>' for changes (off loopback)"),
     403: error("Sent by a web page of another site"),
+    429: error("Too many wrong tokens from this address: wait (Retry-After) and try again"),
 }
 # Changes that cannot move a servo, so that no token or Origin rule may ever refuse them.
 EMERGENCY_PATHS = frozenset({"/api/robot/stop", "/api/robot/relax", "/api/drive/stop"})
@@ -59,16 +61,34 @@ SettingsDep = Annotated[ApiSettings, Depends(get_settings)]
 _bearer = HTTPBearer(auto_error=False)
 
 
+def client_address(request: Request) -> str:
+    return request.client.host if request.client is not None else "an unknown address"
+
+
 def require_token(
+    request: Request,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     settings: SettingsDep,
 ) -> None:
-    """Mutating calls need ``Authorization: Bearer <token>`` when the server has a token."""
+    """Mutating calls need ``Authorization: Bearer <token>`` when the server has a token; an
+    address that offered too many wrong ones waits (``app.wrong_tokens``)."""
     if settings.token is None:
         return
-    if credentials is None or not secrets.compare_digest(credentials.credentials, settings.token):
-        raise HTTPException(
-            status_code=status.HTTP_401_UNAUTHORIZED,
-            detail="this server needs 'Authorization: Bearer <token>' for changes",
-            headers={"WWW-Authenticate": "Bearer"},
-        )
+    if credentials is not None:
+        address = client_address(request)
+        refusal = settings.wrong_tokens.refusal(address)
+        if refusal is not None:
+            wait = math.ceil(settings.wrong_tokens.wait_s(address))
+            raise HTTPException(
+                status_code=status.HTTP_429_TOO_MANY_REQUESTS,
+                detail=refusal,
+                headers={"Retry-After": str(max(1, wait))},
+            )
+        if secrets.compare_digest(credentials.credentials, settings.token):
+            return
+        settings.wrong_tokens.record(address)
+    raise HTTPException(
+        status_code=status.HTTP_401_UNAUTHORIZED,
+        detail="this server needs 'Authorization: Bearer <token>' for changes",
+        headers={"WWW-Authenticate": "Bearer"},
+    )

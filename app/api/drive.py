@@ -170,12 +170,18 @@ def websocket_refusal(websocket: WebSocket, settings: ApiSettings) -> str | None
         for offered in websocket.scope.get("subprotocols", ())
         if offered.startswith(TOKEN_PROTOCOL_PREFIX)
     ]
-    if not any(secrets.compare_digest(t.encode(), settings.token.encode()) for t in tokens):
-        return (
-            "this server needs 'Authorization: Bearer <token>' or the subprotocol "
-            f"'{TOKEN_PROTOCOL_PREFIX}<token>' to drive"
-        )
-    return None
+    address = websocket.client.host if websocket.client is not None else "an unknown address"
+    if tokens:
+        limited = settings.wrong_tokens.refusal(address)
+        if limited is not None:
+            return limited
+        if any(secrets.compare_digest(t.encode(), settings.token.encode()) for t in tokens):
+            return None
+        settings.wrong_tokens.record(address)
+    return (
+        "this server needs 'Authorization: Bearer <token>' or the subprotocol "
+        f"'{TOKEN_PROTOCOL_PREFIX}<token>' to drive"
+    )
 
 
 def _handle(session: Session, text: str) -> dict[str, Any] | None:

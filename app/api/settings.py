@@ -5,8 +5,10 @@ loads."""
 from __future__ import annotations
 
 import secrets
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
+
+from app.wrong_tokens import WrongTokens
 
 IMPORT_PATH = "/api/robots/import"
 LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
@@ -27,6 +29,8 @@ class ApiSettings:
     allow_remote_hardware: bool = False
     max_body_bytes: int = 64 * 1024
     max_import_bytes: int = 1024 * 1024  # POST /api/robots/import only: it carries URDF text
+    # Shared by the API and the designer of one server: see app.wrong_tokens.
+    wrong_tokens: WrongTokens = field(default_factory=WrongTokens, compare=False, repr=False)
 
     def body_limit(self, path: str) -> int:
         """The largest request body ``path`` takes (bytes)."""

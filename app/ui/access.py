@@ -9,7 +9,8 @@ In order:
 2. A websocket handshake, or the unlock route, from a page of another site: 403
    (``origin_guard``).
 3. ``UNLOCK_PATH``: the lock page's token, answered by ``token_gate``.
-4. A websocket handshake without the token or a session, on a designer with a token: 401.
+4. A websocket handshake without the token or a session, on a designer with a token: 401
+   (429 once its address has offered too many wrong tokens, ``app.wrong_tokens``).
 5. The page itself (``/``) for a browser without the token: the lock page instead of viser's.
 6. Everything else is viser's (its client's static files), sent with headers that forbid
    framing the designer in another site's page, where a user could be tricked into clicking.
@@ -27,6 +28,7 @@ from websockets.http11 import Request, Response
 from app.ui.origin_guard import origin_refusal
 from app.ui.request_hook import RequestHandler, answer, http_response
 from app.ui.token_gate import LOCK_PAGE_PATHS, UNLOCK_PATH, TokenGate
+from app.wrong_tokens import WrongTokens
 
 STOP_PATH = "/trotter/stop"
 STOP_HEADER = "X-Trotter-Stop"
@@ -36,9 +38,15 @@ NO_FRAMING = (("X-Frame-Options", "DENY"), ("Content-Security-Policy", "frame-an
 class DesignerAccess:
     """The designer's request guard: Origin check, token gate and the open STOP route."""
 
-    def __init__(self, bind_host: str, token: str | None, stop: Callable[[], None]) -> None:
+    def __init__(
+        self,
+        bind_host: str,
+        token: str | None,
+        stop: Callable[[], None],
+        wrong_tokens: WrongTokens | None = None,
+    ) -> None:
         self.bind_host = bind_host
-        self.gate = TokenGate(token)
+        self.gate = TokenGate(token, wrong_tokens)
         self._stop = stop
 
     async def __call__(
@@ -56,16 +64,18 @@ class DesignerAccess:
                 return http_response(HTTPStatus.FORBIDDEN, refusal)
         if path == UNLOCK_PATH:
             return self.gate.unlock(connection, request)
-        unlocked = self.gate.allows(request, port)
+        unlocked = self.gate.allows(connection, request, port)
         if websocket:
-            if unlocked:
+            if unlocked is True:
                 return None  # websockets accepts the handshake; viser takes the connection
+            if isinstance(unlocked, str):  # too many wrong tokens from this address
+                return http_response(HTTPStatus.TOO_MANY_REQUESTS, unlocked)
             return http_response(
                 HTTPStatus.UNAUTHORIZED,
                 "this designer needs its token: open it in a browser, or send "
                 "'Authorization: Bearer <token>'",
             )
-        if not unlocked and path in LOCK_PAGE_PATHS:
+        if unlocked is not True and path in LOCK_PAGE_PATHS:
             return self.gate.lock_page()
         response = await answer(viser_handler(connection, request)) if viser_handler else None
         if response is not None:

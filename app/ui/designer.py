@@ -104,7 +104,9 @@ class Designer:
         self.session = session
         # Off loopback a token is always made, so the designer is never an open door.
         self.settings = settings or ApiSettings.for_host(host, designer_port=port)
-        self.access = DesignerAccess(host, self.settings.token, stop=self._emergency_stop)
+        self.access = DesignerAccess(
+            host, self.settings.token, self._emergency_stop, self.settings.wrong_tokens
+        )
         # Hand the GIL round every 0.5 ms (default 5 ms), so the playback thread wakes on time
         # while viser's event loop serialises messages.
         sys.setswitchinterval(0.0005)

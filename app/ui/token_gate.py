@@ -30,6 +30,7 @@ from websockets.asyncio.server import ServerConnection
 from websockets.http11 import Request, Response
 
 from app.ui.request_hook import http_response
+from app.wrong_tokens import WrongTokens
 
 UNLOCK_PATH = "/trotter/unlock"
 LOCK_PAGE_PATHS = frozenset({"/", "/index.html"})
@@ -45,24 +46,31 @@ def _same_secret(given: str, expected: str) -> bool:
 
 
 class TokenGate:
-    """Who may use the designer: everyone without a token, else holders of it or a session."""
+    """Who may use the designer: everyone without a token, else holders of it or a session.
 
-    def __init__(self, token: str | None) -> None:
+    Wrong tokens count against the address that sent them (``app.wrong_tokens``); an address
+    over the limit has every token it offers refused unseen until its wait is over."""
+
+    def __init__(self, token: str | None, wrong_tokens: WrongTokens | None = None) -> None:
         self._token = token
         self._sessions: OrderedDict[str, None] = OrderedDict()  # sha256 of each session id
         self._lock = threading.Lock()
+        self.wrong_tokens = wrong_tokens or WrongTokens()
 
-    def allows(self, request: Request, port: int) -> bool:
-        """Whether this request comes from a holder of the token or an unlocked browser."""
+    def allows(self, connection: ServerConnection, request: Request, port: int) -> bool | str:
+        """Whether this request comes from a holder of the token or an unlocked browser, or
+        why its token was refused unseen (its address offered too many wrong ones)."""
         if self._token is None:
             return True
-        if self._bearer_matches(request):
+        matches = self._bearer_matches(connection, request)
+        if matches is True:
             return True
         session = self._session_cookie(request, port)
-        if session is None:
-            return False
-        with self._lock:
-            return _digest(session) in self._sessions
+        if session is not None:
+            with self._lock:
+                if _digest(session) in self._sessions:
+                    return True
+        return matches
 
     def unlock(self, connection: ServerConnection, request: Request) -> Response:
         """Answer the lock page's token: a session cookie (204), or 401 with the reason."""
@@ -70,7 +78,10 @@ class TokenGate:
             return http_response(HTTPStatus.NO_CONTENT)
         if not request.headers.get("Authorization", "").partition(" ")[2].strip():
             return http_response(HTTPStatus.UNAUTHORIZED, "enter the token")
-        if not self._bearer_matches(request):
+        matches = self._bearer_matches(connection, request)
+        if isinstance(matches, str):
+            return http_response(HTTPStatus.TOO_MANY_REQUESTS, matches)
+        if not matches:
             return http_response(
                 HTTPStatus.UNAUTHORIZED, "wrong token: give the one trotter serve printed"
             )
@@ -86,15 +97,22 @@ class TokenGate:
     def lock_page() -> Response:
         return http_response(HTTPStatus.OK, LOCK_PAGE_HTML, "text/html; charset=utf-8")
 
-    def _bearer_matches(self, request: Request) -> bool:
+    def _bearer_matches(self, connection: ServerConnection, request: Request) -> bool | str:
+        """Whether the request's bearer token is the token (False without one), or why it
+        is refused unseen: its address offered too many wrong ones."""
         assert self._token is not None
         scheme, _, credentials = request.headers.get("Authorization", "").partition(" ")
         credentials = credentials.strip()
-        return (
-            scheme.lower() == "bearer"
-            and bool(credentials)
-            and _same_secret(credentials, self._token)
-        )
+        if scheme.lower() != "bearer" or not credentials:
+            return False
+        address = str(connection.remote_address[0])
+        refusal = self.wrong_tokens.refusal(address)
+        if refusal is not None:
+            return refusal
+        if _same_secret(credentials, self._token):
+            return True
+        self.wrong_tokens.record(address)
+        return False
 
     @staticmethod
     def _session_cookie(request: Request, port: int) -> str | None:
