@@ -32,6 +32,14 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Benchmarks time themselves: with ``--bench`` the run stays in one process (the default
+    run's ``-n 2`` would run two at once and capture their printed figures)."""
+    if config.getoption("--bench") and getattr(config.option, "numprocesses", None):
+        config.option.numprocesses = 0
+        config.option.dist = "no"
+
+
 def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
     if "bench" in collection_path.parts and not config.getoption("--bench"):
         return True

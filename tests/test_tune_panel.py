@@ -413,7 +413,8 @@ def test_a_tuning_started_through_the_api_shows_and_is_applied_and_saved_in_the_
     assert c.status.content == IDLE_TEXT and c.apply.disabled and c.save.disabled
     assert session.loaded_tuning is None  # the panel alone does not load Optuna
     client = TestClient(create_app(session, ApiSettings()))
-    assert client.post("/api/tune/start", json=TINY_API).status_code == 202
+    # Ten trials, so that it still runs when the panel's Start is pressed below.
+    assert client.post("/api/tune/start", json=TINY_API | {"trials": 10}).status_code == 202
     run = session.tuning.current
     wait_until(lambda: "**Tuning** study" in c.status.content, what="the API's run in the panel")
     assert run.study_name in c.status.content and c.start.disabled and not c.stop.disabled
