@@ -159,12 +159,15 @@ def test_a_client_connected_when_the_page_is_announced_gets_the_whole_scene():
     assert len(watcher.mesh_names("/robot")) == robot_meshes
 
 
-def test_a_busy_api_port_is_refused_before_the_designer_is_announced():
+@pytest.mark.parametrize(("flag", "server"), [("--api-port", "API server"), ("--port", "designer")])
+def test_a_busy_port_is_refused_before_the_designer_is_announced(flag, server):
+    """Either port: uvicorn would fail later, viser would quietly take the next free port."""
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
         busy.listen()
-        api_port = busy.getsockname()[1]
-        command = ["-m", "app", "serve", "--port", str(free_port()), "--api-port", str(api_port)]
+        taken = busy.getsockname()[1]
+        ports = {"--port": str(free_port()), "--api-port": str(free_port()), flag: str(taken)}
+        command = ["-m", "app", "serve", *(part for item in ports.items() for part in item)]
         done = subprocess.run(
             [sys.executable, *command, "--no-realtime"],
             cwd=REPO,
@@ -175,28 +178,7 @@ def test_a_busy_api_port_is_refused_before_the_designer_is_announced():
     assert done.returncode == 2
     assert "Trotter designer" not in done.stdout
     assert done.stderr == (
-        f"trotter serve: error: the API server could not listen on 127.0.0.1:{api_port}: "
-        "Address already in use\n"
-    )
-
-
-def test_a_busy_designer_port_is_refused_not_moved_to_the_next_one():
-    with socket.socket() as busy:
-        busy.bind(("127.0.0.1", 0))
-        busy.listen()
-        port = busy.getsockname()[1]
-        command = ["-m", "app", "serve", "--port", str(port), "--api-port", str(free_port())]
-        done = subprocess.run(
-            [sys.executable, *command, "--no-realtime"],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-    assert done.returncode == 2
-    assert "Trotter designer" not in done.stdout
-    assert done.stderr == (
-        f"trotter serve: error: the designer could not listen on 127.0.0.1:{port}: "
+        f"trotter serve: error: the {server} could not listen on 127.0.0.1:{taken}: "
         "Address already in use\n"
     )
 

@@ -174,8 +174,8 @@ class RobotScene:
         from app.ui.fast_urdf import remove_urdf
 
         remove_urdf(self.urdf)
-        self.robot = robot
         self._add_urdf(robot)
+        self.robot = robot  # last: whoever sees the new robot sees its URDF drawn
         self._shown_contact = None
 
     def show_plan(self, params: GaitParams, infeasible_legs: frozenset[str]) -> None:
