@@ -292,14 +292,24 @@ def test_soak_two_browsers_and_an_api_client(chromium, monkeypatch, capfd):
             assert api_params == session.params.model_dump(mode="json")
             controls = [designer.gait.sliders[spec.field].value for spec in GAIT_FIELDS]
             assert controls == pytest.approx(expected, abs=1e-6)
-            wait_until(
-                lambda: all(
+            seen: list[list[float | None]] = []
+
+            def both_pages_agree() -> bool:
+                seen[:] = _read_pages(pages)
+                return all(
                     None not in shown and shown == pytest.approx(expected, abs=1e-6)
-                    for shown in _read_pages(pages)
-                ),
-                timeout_s=20,
-                what=f"both pages to show {dict(zip(LABELS, expected, strict=True))}",
-            )
+                    for shown in seen
+                )
+
+            # The pages catch up at their own pace: with the tests in two processes, Chromium
+            # shares the cores with another test's browser.
+            try:
+                wait_until(both_pages_agree, timeout_s=60, what="both pages to agree")
+            except AssertionError:
+                raise AssertionError(
+                    f"after 60 s the pages show {seen}, not "
+                    f"{dict(zip(LABELS, expected, strict=True))}"
+                ) from None
         finally:
             for page in pages:
                 page.close()
