@@ -86,16 +86,14 @@ class TuningSpec(BaseModel):
 
     def start_values(self) -> dict[str, float | str]:
         """The start gait's values of the free parameters (the first trial of a study)."""
-        data = start_fields(self.start)
-        return {p.name: encode_value(p.name, data[p.name]) for p in self.free}
+        return free_values(self.start, self.free)
 
-    def command(self, period_s: float) -> dict[str, float]:
-        """The gait fields the targets set at period ``period_s``: stride, lateral stride, yaw."""
-        return {
-            "stride_m": self.target_speed_mps * period_s,
-            "lateral_stride_m": self.target_lateral_speed_mps * period_s,
-            "yaw_rate_rad_s": self.target_yaw_rate_rad_s,
-        }
+
+def free_values(start: GaitParams, space: tuple[ParamRange, ...]) -> dict[str, float | str]:
+    """``start``'s values of the parameters in ``space``, as trial values (a knee choice's
+    name; the tuner's own parameters at their start values)."""
+    data = start_fields(start)
+    return {p.name: encode_value(p.name, data[p.name]) for p in space}
 
 
 def _first_error(exc: ValidationError) -> str:
@@ -133,9 +131,7 @@ def make_spec(
     if not 0.0 < target <= 2.0:
         raise TuningError(f"target speed {target:g} m/s: must be above 0 and at most 2")
     lateral = (
-        start.lateral_stride_m / start.period_s
-        if target_lateral_speed_mps is None
-        else target_lateral_speed_mps
+        start.lateral_speed_mps if target_lateral_speed_mps is None else target_lateral_speed_mps
     )
     if not -1.0 <= lateral <= 1.0:
         raise TuningError(f"target lateral speed {lateral:g} m/s: must be -1 to 1")
@@ -154,9 +150,9 @@ def make_spec(
         )
     except ValidationError as exc:
         raise TuningError(f"start gait at the target speeds: {_first_error(exc)}") from None
-    values = start_fields(start)
+    values = free_values(start, space)
     for p in space:
-        value = encode_value(p.name, values[p.name])
+        value = values[p.name]
         if not p.contains(value):
             shown = value if isinstance(value, str) else f"{value:g}"
             raise TuningError(
@@ -196,8 +192,7 @@ def suggestions(
 ) -> tuple[dict[str, float | str], ...]:
     """``SUGGESTED_STARTS`` on the free parameters: the start's values with a suggestion's
     free ones, inside the bounds, valid, and each different from the start and the others."""
-    data = start_fields(start)
-    first = {p.name: encode_value(p.name, data[p.name]) for p in space}
+    first = free_values(start, space)
     found: list[dict[str, float | str]] = []
     for suggestion in SUGGESTED_STARTS:
         values = dict(first)
