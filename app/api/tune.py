@@ -18,6 +18,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.deps import CHANGE_RESPONSES, SessionDep, error, require_token
 from app.session import Session
+from app.tuning.space import (
+    MAX_TARGET_LATERAL_SPEED_MPS,
+    MAX_TARGET_SPEED_MPS,
+    MAX_TARGET_YAW_RATE_RAD_S,
+)
 
 router = APIRouter(prefix="/api/tune", tags=["tune"])
 
@@ -32,13 +37,22 @@ class TuneRequest(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     target_speed_mps: float | None = Field(
-        None, gt=0.0, le=2.0, description="Target speed (m/s); default: the gait's stride/period"
+        None,
+        gt=0.0,
+        le=MAX_TARGET_SPEED_MPS,
+        description="Target speed (m/s); default: the gait's stride/period",
     )
     target_lateral_speed_mps: float | None = Field(
-        None, ge=-1.0, le=1.0, description="Target lateral speed, > 0 left (m/s); default: gait's"
+        None,
+        ge=-MAX_TARGET_LATERAL_SPEED_MPS,
+        le=MAX_TARGET_LATERAL_SPEED_MPS,
+        description="Target lateral speed, > 0 left (m/s); default: gait's",
     )
     target_yaw_rate_rad_s: float | None = Field(
-        None, ge=-6.0, le=6.0, description="Target yaw rate, > 0 left (rad/s); default: gait's"
+        None,
+        ge=-MAX_TARGET_YAW_RATE_RAD_S,
+        le=MAX_TARGET_YAW_RATE_RAD_S,
+        description="Target yaw rate, > 0 left (rad/s); default: gait's",
     )
     free: list[Annotated[str, Field(min_length=1, max_length=40)]] | None = Field(
         None,

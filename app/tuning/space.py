@@ -76,6 +76,10 @@ KNEE_CHOICES: dict[str, KneeSigns] = {
 CATEGORICAL: dict[str, tuple[str, ...]] = {"knee_sign": tuple(KNEE_CHOICES)}
 # Other names users may write for a field.
 ALIASES: dict[str, str] = {"knee_branch": "knee_sign", "knees": "knee_sign"}
+# The targets a tuning may be given (magnitudes; the speed above 0, the others either sign).
+MAX_TARGET_SPEED_MPS = 2.0
+MAX_TARGET_LATERAL_SPEED_MPS = 1.0
+MAX_TARGET_YAW_RATE_RAD_S = 6.0
 # Default search bounds where the field's own limits are far wider than a useful search.
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "duty": (0.5, 0.7),  # below 0.5 a trot has instants with no foot down

@@ -20,6 +20,9 @@ from app.physics.settings import SimulationSettings
 from app.robot import Robot
 from app.tuning.score import ScoreSettings
 from app.tuning.space import (
+    MAX_TARGET_LATERAL_SPEED_MPS,
+    MAX_TARGET_SPEED_MPS,
+    MAX_TARGET_YAW_RATE_RAD_S,
     Bounds,
     ParamRange,
     TuningError,
@@ -60,12 +63,20 @@ class TuningSpec(BaseModel):
     format: Literal["trotter-tuning/1"] = SPEC_FORMAT
     robot: str = Field(description="Robot name")
     robot_digest: str = Field(description="Hash of the robot's URDF and servo")
-    target_speed_mps: float = Field(gt=0.0, le=2.0, description="Target body speed (m/s)")
+    target_speed_mps: float = Field(
+        gt=0.0, le=MAX_TARGET_SPEED_MPS, description="Target body speed (m/s)"
+    )
     target_lateral_speed_mps: float = Field(
-        0.0, ge=-1.0, le=1.0, description="Target lateral speed, > 0 to the left (m/s)"
+        0.0,
+        ge=-MAX_TARGET_LATERAL_SPEED_MPS,
+        le=MAX_TARGET_LATERAL_SPEED_MPS,
+        description="Target lateral speed, > 0 to the left (m/s)",
     )
     target_yaw_rate_rad_s: float = Field(
-        0.0, ge=-6.0, le=6.0, description="Target yaw rate, > 0 turning left (rad/s)"
+        0.0,
+        ge=-MAX_TARGET_YAW_RATE_RAD_S,
+        le=MAX_TARGET_YAW_RATE_RAD_S,
+        description="Target yaw rate, > 0 turning left (rad/s)",
     )
     start: GaitParams = Field(description="Start gait: the fixed parameters' values")
     free: tuple[ParamRange, ...] = Field(min_length=1, description="Free parameters, bounds")
@@ -128,16 +139,24 @@ def make_spec(
     from app.physics.model import robot_mass_kg
 
     target = start.body_speed_mps if target_speed_mps is None else target_speed_mps
-    if not 0.0 < target <= 2.0:
-        raise TuningError(f"target speed {target:g} m/s: must be above 0 and at most 2")
+    if not 0.0 < target <= MAX_TARGET_SPEED_MPS:
+        raise TuningError(
+            f"target speed {target:g} m/s: must be above 0 and at most {MAX_TARGET_SPEED_MPS:g}"
+        )
     lateral = (
         start.lateral_speed_mps if target_lateral_speed_mps is None else target_lateral_speed_mps
     )
-    if not -1.0 <= lateral <= 1.0:
-        raise TuningError(f"target lateral speed {lateral:g} m/s: must be -1 to 1")
+    if not abs(lateral) <= MAX_TARGET_LATERAL_SPEED_MPS:
+        raise TuningError(
+            f"target lateral speed {lateral:g} m/s: must be -{MAX_TARGET_LATERAL_SPEED_MPS:g} "
+            f"to {MAX_TARGET_LATERAL_SPEED_MPS:g}"
+        )
     yaw_rate = start.yaw_rate_rad_s if target_yaw_rate_rad_s is None else target_yaw_rate_rad_s
-    if not -6.0 <= yaw_rate <= 6.0:
-        raise TuningError(f"target yaw rate {yaw_rate:g} rad/s: must be -6 to 6")
+    if not abs(yaw_rate) <= MAX_TARGET_YAW_RATE_RAD_S:
+        raise TuningError(
+            f"target yaw rate {yaw_rate:g} rad/s: must be -{MAX_TARGET_YAW_RATE_RAD_S:g} "
+            f"to {MAX_TARGET_YAW_RATE_RAD_S:g}"
+        )
     if not 1 <= worlds <= 64:
         raise TuningError(f"worlds {worlds}: must be 1-64")
     space = search_space(robot, free, bounds)

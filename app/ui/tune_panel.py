@@ -34,16 +34,14 @@ from app.ui.tune_setup import (
     DEFAULT_CYCLES,
     DEFAULT_TRIALS,
     DEFAULT_WORLDS,
-    LATERAL_SPEED_SCALE,
-    MAX_TARGET_LATERAL_SPEED_MPS,
-    MAX_TARGET_YAW_RATE_RAD_S,
-    YAW_RATE_SCALE,
+    LATERAL_SPEED_LIMIT_CM_S,
+    MAX_TARGET_SPEED_CM_S,
+    YAW_RATE_LIMIT_DEG_S,
     TuneParam,
     TuneSetup,
     apply_best,
     available_cores,
     command_display,
-    display_limit,
     save_best_preset,
     setup_from_display,
     speed_display,
@@ -111,10 +109,13 @@ def _points(color: str, size: float = 6.0) -> uplot.Series_Points:
     return uplot.Series_Points(show=True, size=size, stroke=color, fill=color)
 
 
-def _within(shown: float, low: float, high: float) -> float:
-    """A target's first value inside its input's range (viser refuses one outside): a gait
+def _add_target(
+    server: viser.ViserServer, label: str, shown: float, low: float, high: float, hint: str
+) -> viser.GuiNumberHandle:
+    """A target's input, its first value inside its range (viser refuses one outside): a gait
     that walks backward, or sideways faster than the tuner's limit, starts at the nearest."""
-    return min(max(shown, low), high)
+    first = min(max(shown, low), high)
+    return server.gui.add_number(label, first, min=low, max=high, step=0.1, hint=hint)
 
 
 def build_tune_controls(
@@ -123,31 +124,29 @@ def build_tune_controls(
     """The panel's controls; the targets start at ``gait``'s speed and command."""
     yaw_deg_s, lateral_cm_s = command_display(gait)
     with server.gui.add_folder("Tune", expand_by_default=False):
-        target_speed = server.gui.add_number(
+        target_speed = _add_target(
+            server,
             "Target speed (cm/s)",
-            _within(speed_display(gait), 0.1, 200.0),
-            min=0.1,
-            max=200.0,
-            step=0.1,
-            hint="The body speed to tune for; the stride is target speed × period",
+            speed_display(gait),
+            0.1,
+            MAX_TARGET_SPEED_CM_S,
+            "The body speed to tune for; the stride is target speed × period",
         )
-        yaw_limit = display_limit(MAX_TARGET_YAW_RATE_RAD_S, YAW_RATE_SCALE)
-        target_yaw_rate = server.gui.add_number(
+        target_yaw_rate = _add_target(
+            server,
             "Target yaw rate (°/s)",
-            _within(yaw_deg_s, -yaw_limit, yaw_limit),
-            min=-yaw_limit,
-            max=yaw_limit,
-            step=0.1,
-            hint="The turn rate to tune for, > 0 to the left; default: the gait's own",
+            yaw_deg_s,
+            -YAW_RATE_LIMIT_DEG_S,
+            YAW_RATE_LIMIT_DEG_S,
+            "The turn rate to tune for, > 0 to the left; default: the gait's own",
         )
-        lateral_limit = display_limit(MAX_TARGET_LATERAL_SPEED_MPS, LATERAL_SPEED_SCALE)
-        target_lateral_speed = server.gui.add_number(
+        target_lateral_speed = _add_target(
+            server,
             "Target lateral speed (cm/s)",
-            _within(lateral_cm_s, -lateral_limit, lateral_limit),
-            min=-lateral_limit,
-            max=lateral_limit,
-            step=0.1,
-            hint="The sideways speed to tune for, > 0 to the left; the lateral stride is it × "
+            lateral_cm_s,
+            -LATERAL_SPEED_LIMIT_CM_S,
+            LATERAL_SPEED_LIMIT_CM_S,
+            "The sideways speed to tune for, > 0 to the left; the lateral stride is it × "
             "period; default: the gait's own",
         )
         free: dict[str, viser.GuiCheckboxHandle] = {}
@@ -601,10 +600,7 @@ class TunePanel:
         """The yaw rate and lateral speed targets take the gait's new command, unless edited."""
         c = self.controls
         handles = (c.target_yaw_rate, c.target_lateral_speed)
-        limits = (
-            display_limit(MAX_TARGET_YAW_RATE_RAD_S, YAW_RATE_SCALE),
-            display_limit(MAX_TARGET_LATERAL_SPEED_MPS, LATERAL_SPEED_SCALE),
-        )
+        limits = (YAW_RATE_LIMIT_DEG_S, LATERAL_SPEED_LIMIT_CM_S)
         with self._lock:
             followed = list(self._command_shown)
             for k, new in enumerate(command_display(self.session.params)):

@@ -29,6 +29,9 @@ from app.gait import GaitParams
 from app.presets import PresetError, list_presets, save_preset
 from app.robot import Robot
 from app.tuning.space import (
+    MAX_TARGET_LATERAL_SPEED_MPS,
+    MAX_TARGET_SPEED_MPS,
+    MAX_TARGET_YAW_RATE_RAD_S,
     Bounds,
     TuningError,
     default_bounds,
@@ -50,10 +53,8 @@ PRESET_TOOL = "trotter designer (Tune panel)"
 DEFAULT_TRIALS = 100
 DEFAULT_WORLDS = 8  # app.tuning.spec's defaults, without importing it (it loads the physics)
 DEFAULT_CYCLES = 4
-MAX_TARGET_SPEED_CM_S = 200.0  # the tuner's 2 m/s
-# The tuner's limits of the turning and sideways targets (TuningSpec), and their display units.
-MAX_TARGET_YAW_RATE_RAD_S = 6.0
-MAX_TARGET_LATERAL_SPEED_MPS = 1.0
+MAX_TARGET_SPEED_CM_S = 100.0 * MAX_TARGET_SPEED_MPS
+# The turning and sideways targets' display units.
 YAW_RATE_SCALE = 180.0 / math.pi  # °/s per rad/s, as the gait's yaw rate slider
 LATERAL_SPEED_SCALE = 100.0  # cm/s per m/s
 
@@ -209,6 +210,11 @@ def command_display(gait: GaitParams) -> tuple[float, float]:
 def display_limit(limit_si: float, scale: float) -> float:
     """A target's limit in display units, rounded inwards to 0.01."""
     return math.floor(limit_si * scale * 100) / 100
+
+
+# The turning and sideways targets' limits as their inputs show them.
+YAW_RATE_LIMIT_DEG_S = display_limit(MAX_TARGET_YAW_RATE_RAD_S, YAW_RATE_SCALE)
+LATERAL_SPEED_LIMIT_CM_S = display_limit(MAX_TARGET_LATERAL_SPEED_MPS, LATERAL_SPEED_SCALE)
 
 
 def _target(
