@@ -10,6 +10,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel
+from starlette.requests import HTTPConnection
 
 # The settings and the remote-hardware rule live without FastAPI in app.api.settings.
 from app.api.settings import (  # noqa: F401 - re-exported
@@ -61,8 +62,9 @@ SettingsDep = Annotated[ApiSettings, Depends(get_settings)]
 _bearer = HTTPBearer(auto_error=False)
 
 
-def client_address(request: Request) -> str:
-    return request.client.host if request.client is not None else "an unknown address"
+def client_address(connection: HTTPConnection) -> str:
+    """Where a request or a WebSocket comes from, as the wrong-token count keys it."""
+    return connection.client.host if connection.client is not None else "an unknown address"
 
 
 def require_token(

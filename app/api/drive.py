@@ -34,7 +34,14 @@ from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.routing import APIRoute
 from pydantic import ValidationError
 
-from app.api.deps import CHANGE_RESPONSES, OPEN_RESPONSES, SessionDep, error, require_token
+from app.api.deps import (
+    CHANGE_RESPONSES,
+    OPEN_RESPONSES,
+    SessionDep,
+    client_address,
+    error,
+    require_token,
+)
 from app.api.robot import REFUSED, refused_response
 from app.api.settings import ApiSettings
 from app.drive_planner import DriveCommand
@@ -170,7 +177,7 @@ def websocket_refusal(websocket: WebSocket, settings: ApiSettings) -> str | None
         for offered in websocket.scope.get("subprotocols", ())
         if offered.startswith(TOKEN_PROTOCOL_PREFIX)
     ]
-    address = websocket.client.host if websocket.client is not None else "an unknown address"
+    address = client_address(websocket)
     if tokens:
         limited = settings.wrong_tokens.refusal(address)
         if limited is not None:
