@@ -25,7 +25,7 @@ from app.gait import GaitParams
 from app.presets import preset_text
 from app.robot import default_robot
 from app.tuning.evaluate import Candidate, Evaluation, evaluate_gait
-from app.tuning.score import TARGETS, target_misses
+from app.tuning.score import FIGURES, TARGETS, target_misses
 from app.tuning.spec import TuningSpec, make_spec
 from app.tuning.tuner import TuningRun
 
@@ -37,15 +37,7 @@ BUDGET_S = 600.0
 SEARCH_S = BUDGET_S - 45.0
 SEED = 0
 FRESH_SEED = 1000  # the fresh worlds: another draw from the same ranges
-ROWS = (
-    "speed_mps",
-    "roll_rms_deg",
-    "pitch_rms_deg",
-    "drift_cm_per_m",
-    "yaw_deg_per_m",
-    "slip_mm",
-    "torque_ratio",
-)
+ROWS = tuple(name for name in FIGURES if name != "speed_ratio")  # the speed is shown in m/s
 
 
 def _evaluate(spec: TuningSpec, params: GaitParams) -> Evaluation:
