@@ -51,9 +51,11 @@ def _connect(emulator: PtyEmulator, **options) -> SerialBackend:
 def test_every_frame_arrives_with_its_channels_pulses_and_spacing(protocol):
     frames = _frames(protocol)
     cycles = 2
-    with PtyEmulator(protocol, frames.channels) as emulator:
+    # Real-time on both ends, as the CLI and the designer stream: on a loaded machine (the
+    # tests run in two processes) the timing below is the stream's, not the scheduler's.
+    with PtyEmulator(protocol, frames.channels, realtime=True) as emulator:
         backend = _connect(emulator)
-        streamer = Streamer(backend, get_protocol(protocol))
+        streamer = Streamer(backend, get_protocol(protocol), realtime=True)
         streamer.start(frames, cycles)
         status = streamer.wait(10)
         assert status.state is StreamState.DONE
@@ -90,9 +92,9 @@ def test_every_frame_arrives_with_its_channels_pulses_and_spacing(protocol):
 def test_emergency_stop_lands_within_one_interval_then_relaxes(protocol):
     interval = 0.05
     frames = _frames(protocol, interval)
-    with PtyEmulator(protocol, frames.channels) as emulator:
+    with PtyEmulator(protocol, frames.channels, realtime=True) as emulator:  # as above
         backend = _connect(emulator)
-        streamer = Streamer(backend, get_protocol(protocol))
+        streamer = Streamer(backend, get_protocol(protocol), realtime=True)
         streamer.start(frames, cycles=None)  # until stopped
         assert emulator.wait_frames(4)
         # Stop mid-interval, from a thread other than the one that started the stream.
