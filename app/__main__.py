@@ -1,11 +1,11 @@
 """``python -m app`` and the ``trotter`` script: SIGTERM is watched before anything heavy loads
-(``app.signals``), then the command line runs."""
+(``app.core.signals``), then the command line runs."""
 
 import os
 import signal
 import sys
 
-from app import signals
+from app.core import signals
 
 # The commands other than serve, the default (app.cli's parser; tests/test_cli_help.py checks).
 NOT_SERVE = ("plan", "simulate", "ports", "upload", "export", "drive", "robot", "tune")

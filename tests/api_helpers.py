@@ -5,10 +5,10 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from app.robot import DEFAULT_ROBOT_DIR, default_robot
+from app.model.robot import DEFAULT_ROBOT_DIR, default_robot
+from app.runtime.session import Session
 from app.servo.calibration import LX16A_SERVO_MAP_FILE, SERVO_MAP_FILE
 from app.servo.controller import ServoController
-from app.session import Session
 
 
 def session_in(folder: Path) -> Session:

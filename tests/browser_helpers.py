@@ -8,7 +8,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from app.session import Session
+from app.runtime.session import Session
 from app.ui.designer import Designer
 from tests.waiting import PAGE_TIMEOUT_MS
 from tests.waiting import STATE_TIMEOUT_S as STATE_TIMEOUT_S  # tests import the waits from here

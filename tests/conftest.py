@@ -146,7 +146,7 @@ def realtime_permitted() -> bool:
     """Whether this machine grants SCHED_FIFO (asked from a throwaway thread)."""
     import threading
 
-    from app.realtime import ask_for_realtime
+    from app.core.realtime import ask_for_realtime
 
     granted: list[bool] = []
     thread = threading.Thread(target=lambda: granted.append(ask_for_realtime()))

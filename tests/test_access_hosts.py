@@ -22,10 +22,10 @@ from starlette.websockets import WebSocketDisconnect
 
 from app.access.hosts import HostPolicy, is_loopback
 from app.access.ports import serial_port_refusal
+from app.access.wrong_tokens import MAX_WRONG
 from app.api import ApiSettings, create_app
 from app.api.server import ApiServer
-from app.session import Session
-from app.wrong_tokens import MAX_WRONG
+from app.runtime.session import Session
 from tests.api_helpers import bearer, session_in
 from tests.browser_helpers import free_port, running_designer, wait_until
 from tests.viser_client import SUBPROTOCOL, try_to_set

@@ -13,8 +13,8 @@ from fastapi.testclient import TestClient
 
 from app.api import ApiSettings, create_app
 from app.api.server import ApiServer
-from app.gait import GaitParams
-from app.session import Session
+from app.planning.gait import GaitParams
+from app.runtime.session import Session
 from tests.browser_helpers import free_port
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from app.api import ApiSettings, create_app
 from app.api.server import ApiServer
-from app.session import Session
+from app.runtime.session import Session
 from tests.browser_helpers import (
     free_port,
     open_designer,

@@ -9,8 +9,8 @@ import json
 import pytest
 from fastapi.testclient import TestClient
 
+from app.runtime.session import Session
 from app.servo.calibration import SERVO_MAP_FILE, load_servo_map
-from app.session import Session
 
 PWM_JOINT = {"direction": 1, "neutral_us": 1500.0, "us_per_rad": 424.4, "min_us": 500.0,
              "max_us": 2500.0}  # fmt: skip

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.gait_library import GAITS
+from app.planning.gait_library import GAITS
 
 
 def test_put_gait_takes_the_command_and_the_gait(client, session):

@@ -21,11 +21,11 @@ from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 
 from app.api import ApiSettings, create_app
-from app.api.robot import MAX_CYCLES, STANDARD_BAUD_RATES
-from app.gait import GaitParams
+from app.api.routers.servo_link import MAX_CYCLES, STANDARD_BAUD_RATES
+from app.planning.gait import GaitParams
+from app.runtime.session import Session
 from app.servo.calibration import SERVO_MAP_FILE, ServoMap, load_servo_map
 from app.servo.controller import BACKEND_KINDS
-from app.session import Session
 from tests.api_helpers import session_in
 
 # Documented server-side failures: 502 the device failed, 503 the map file cannot be written.

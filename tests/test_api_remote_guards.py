@@ -7,7 +7,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.api import ApiSettings, create_app
-from app.gait import GaitParams
+from app.planning.gait import GaitParams
 from app.servo.streamer import StreamState
 from tests.api_helpers import bearer, session_in
 from tests.browser_helpers import wait_until

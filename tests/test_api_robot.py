@@ -11,15 +11,15 @@ from fastapi.testclient import TestClient
 
 from app.api import ApiSettings, create_app
 from app.api.deps import remote_hardware_refusal
-from app.api.robot import MAX_CYCLES, MAX_WAIT_AFTER_OPEN_S
+from app.api.routers.servo_link import MAX_CYCLES, MAX_WAIT_AFTER_OPEN_S
 from app.api.server import ApiServer
-from app.gait import GaitParams
-from app.robot import DEFAULT_ROBOT_DIR
+from app.model.robot import DEFAULT_ROBOT_DIR
+from app.planning.gait import GaitParams
+from app.runtime.session import Session
 from app.servo.backends import list_ports
 from app.servo.calibration import validate_plan
 from app.servo.export import c_header
 from app.servo.streamer import StreamState
-from app.session import Session
 from tests.api_helpers import bearer, session_in
 from tests.browser_helpers import free_port, wait_until
 from tests.servo_emulator import PtyEmulator

@@ -10,7 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.api import ApiSettings, create_app
-from app.gait import GaitParams
+from app.planning.gait import GaitParams
 from tests.api_helpers import bearer
 
 TINY = {"trials": 2, "worlds": 1, "cycles": 1, "workers": 1, "free": ["swing_height", "duty"]}

@@ -1,5 +1,5 @@
-"""Body sway (app/balance.py): the centre of mass from the URDF's link masses (checked against
-MuJoCo's), the CoM (or the cart-table ZMP) on the support line at every two-leg instant, a
+"""Body sway (app/planning/balance.py): the centre of mass from the URDF's link masses (checked
+against MuJoCo's), the CoM (or the cart-table ZMP) on the support line at every two-leg instant, a
 continuous body path and velocity, sway 0 bit for bit the paper, and feasibility that follows the
 swayed body."""
 
@@ -15,7 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from app.balance import (
+from app.model.kinematics import inverse_kinematics
+from app.model.robot import LEGS, default_robot, load_robot, load_urdf
+from app.physics import build_model
+from app.planning.balance import (
     CYCLE_SAMPLES,
     GRAVITY_MPS2,
     SupportSchedule,
@@ -23,11 +26,8 @@ from app.balance import (
     smootherstep,
     support_lines,
 )
-from app.body_path import rotate
-from app.gait import GaitParams, ProblemKind, plan, pose_at
-from app.kinematics import inverse_kinematics
-from app.physics import build_model
-from app.robot import LEGS, default_robot, load_robot, load_urdf
+from app.planning.body_path import rotate
+from app.planning.gait import GaitParams, ProblemKind, plan, pose_at
 from tests.test_gait_general import sensible_gait
 from tests.urdf_factory import SYNTHETIC_ROBOTS, write_robot
 
@@ -175,7 +175,7 @@ def test_smootherstep_is_flat_at_both_ends():
 
 
 def cycloid(s: np.ndarray, a: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Equation (8) written out again for the check, not taken from app.gait."""
+    """Equation (8) written out again for the check, not taken from app.planning.gait."""
     x = a * (s - np.sin(2 * np.pi * s) / (2 * np.pi))
     half = np.minimum(s, 1 - s)
     z = 2 * h * (half - np.sin(4 * np.pi * half) / (4 * np.pi))
@@ -327,7 +327,7 @@ def test_preview_and_keyframes_agree(robot):
 
 def test_the_profile_is_solved_densely_enough_for_the_blend():
     # At least a dozen solved instants across each blend window.
-    from app.balance import BLEND_HALF_WINDOW
+    from app.planning.balance import BLEND_HALF_WINDOW
 
     assert 2 * BLEND_HALF_WINDOW * CYCLE_SAMPLES >= 12
 
@@ -420,8 +420,8 @@ def test_a_swayed_plan_imports_none_of_the_heavy_libraries():
     from tests.test_cold_start import imported_after
 
     code = (
-        "from app.gait import GaitParams, plan\n"
-        "from app.robot import default_robot\n"
+        "from app.planning.gait import GaitParams, plan\n"
+        "from app.model.robot import default_robot\n"
         "result = plan(GaitParams(sway=1.0), default_robot())\n"
         "assert result.feasible and abs(result.body_world_m[:, 1]).max() > 0.01"
     )
@@ -429,7 +429,7 @@ def test_a_swayed_plan_imports_none_of_the_heavy_libraries():
 
 
 def test_the_lxml_masses_are_yourdfpys(robot):
-    from app.balance import read_link_masses
+    from app.planning.balance import read_link_masses
 
     ours = read_link_masses(robot.urdf_path)
     urdf = load_urdf(robot.urdf_path)

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from app.robot import DEFAULT_ROBOT_DIR
+from app.model.robot import DEFAULT_ROBOT_DIR
+from app.runtime.session import Session
 from app.servo.calibration import (
     JOINT_FIELDS,
     LX16A_SERVO_MAP_FILE,
@@ -25,7 +26,6 @@ from app.servo.calibration import (
     robot_servo_map,
     servo_map_from_dict,
 )
-from app.session import Session
 from tests.browser_helpers import running_designer
 from tests.servo_emulator import PtyEmulator
 

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.gait import GaitParams
-from app.kinematics import forward_kinematics
-from app.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, default_robot
+from app.model.kinematics import forward_kinematics
+from app.model.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, default_robot
+from app.planning.gait import GaitParams
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,8 +7,8 @@ import json
 import pytest
 
 from app.cli import main
-from app.gait import GaitParams, plan
-from app.gait_library import GAITS
+from app.planning.gait import GaitParams, plan
+from app.planning.gait_library import GAITS
 
 
 def run_main(capsys, *args: str) -> tuple[int, str, str]:

@@ -91,8 +91,8 @@ def test_tune_help_lists_the_free_set_the_run_tunes():
     import re
 
     from app.cli.tune import _free
-    from app.gait import GaitParams
-    from app.robot import default_robot
+    from app.model.robot import default_robot
+    from app.planning.gait import GaitParams
     from app.tuning.space import short_name
     from app.tuning.spec import make_spec
 

@@ -48,7 +48,7 @@ def _deliver(signum: int) -> None:
 
 
 def test_a_sigterm_raises_nothing_where_it_lands_and_runs_the_emergency_stop_at_once():
-    from app import signals
+    from app.core import signals
 
     stopped = threading.Event()
     previous = signal.getsignal(signal.SIGTERM)

@@ -17,8 +17,8 @@ import httpx
 import pytest
 
 from app.cli import main
-from app.gait import GaitParams
-from app.session import Session
+from app.planning.gait import GaitParams
+from app.runtime.session import Session
 from app.ui.controls import GAIT_FIELDS
 from tests.browser_helpers import free_port, running_designer
 

@@ -1,7 +1,7 @@
 """Cold start (issue 14): what each command path imports, checked in a fresh interpreter, so a
 stray top-level import of a heavy library cannot slow a command down unnoticed.
 
-Planning reads the URDF's joints with lxml (``app.urdf_joints``), not yourdfpy, which imports
+Planning reads the URDF's joints with lxml (``app.model.urdf_joints``), not yourdfpy, which imports
 trimesh, scipy and networkx; the designer serves its page before it imports trimesh for the
 robot's meshes, and never imports MuJoCo (runs happen in a child process) or FastAPI itself.
 How long a start takes is measured in tests/bench/test_bench_startup.py, not here.
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from app.robot import default_robot
+from app.model.robot import default_robot
 from tests.browser_helpers import PAGE_TIMEOUT_MS, canvas_is_rendered, free_port, wait_until
 from tests.viser_client import SceneWatcher, visual_count
 
@@ -54,8 +54,8 @@ def imported_after(code: str) -> set[str]:
 
 def test_planning_imports_none_of_the_heavy_libraries():
     code = (
-        "from app.gait import GaitParams, plan\n"
-        "from app.robot import default_robot\n"
+        "from app.planning.gait import GaitParams, plan\n"
+        "from app.model.robot import default_robot\n"
         "result = plan(GaitParams(), default_robot())\n"
         "assert result.feasible and result.to_dict()['robot']['l2_m'] > 0"
     )
@@ -65,7 +65,7 @@ def test_planning_imports_none_of_the_heavy_libraries():
 def test_the_session_and_api_settings_import_none_of_the_heavy_libraries():
     code = (
         "from app.api import ApiSettings\n"
-        "from app.session import Session\n"
+        "from app.runtime.session import Session\n"
         "Session(); ApiSettings.for_host('0.0.0.0')"
     )
     assert imported_after(code) == set()
@@ -78,7 +78,7 @@ def test_the_designer_module_imports_only_viser_before_its_server_starts():
 def test_a_running_designer_has_not_imported_mujoco_or_fastapi():
     code = (
         "from tests.browser_helpers import free_port\n"
-        "from app.session import Session\n"
+        "from app.runtime.session import Session\n"
         "from app.ui.designer import Designer\n"
         "designer = Designer(Session(), port=free_port(), realtime=False)\n"
         "assert designer.scene.urdf is not None\n"
@@ -186,7 +186,7 @@ def test_a_busy_port_is_refused_before_the_designer_is_announced(flag, server):
 def test_a_designer_whose_port_is_taken_meanwhile_refuses_to_start():
     """Between the check and viser's bind another program can take the port: the designer
     then stops the server viser moved elsewhere and says so, rather than run on another."""
-    from app.session import Session
+    from app.runtime.session import Session
     from app.ui.designer import Designer
 
     with socket.socket() as busy:

@@ -7,11 +7,11 @@ from __future__ import annotations
 import pytest
 from fastapi.testclient import TestClient
 
-from app.gait import GaitParams, plan
+from app.planning.gait import GaitParams, plan
+from app.runtime.session import Session
 from app.servo.backends import BackendError
 from app.servo.controller import ServoController
 from app.servo.streamer import StreamState
-from app.session import Session
 from tests.browser_helpers import running_designer
 from tests.servo_emulator import PtyEmulator
 

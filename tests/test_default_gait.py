@@ -1,7 +1,7 @@
-"""Every robot's default gait (app.default_gait): the built-in robot's is the paper's experiment
-exactly; every imported or built robot gets one of its own at import, kept in its robot.json,
-feasible by construction; the front ends (CLI flags, session, sliders, tuner, stand pose)
-start from it."""
+"""Every robot's default gait (app.planning.default_gait): the built-in robot's is the paper's
+experiment exactly; every imported or built robot gets one of its own at import, kept in its
+robot.json, feasible by construction; the front ends (CLI flags, session, sliders, tuner, stand
+pose) start from it."""
 
 from __future__ import annotations
 
@@ -13,21 +13,21 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from app.default_gait import (
+from app.core.paths import user_robots_dir
+from app.model.robot import DEFAULT_ROBOT_DIR, default_robot, load_robot
+from app.planning.default_gait import (
     DefaultGaitError,
     derive_default_gait,
     leg_length_m,
     robot_default_gait,
     stored_default_gait,
 )
-from app.gait import GaitParams, plan
-from app.paths import user_robots_dir
-from app.robot import DEFAULT_ROBOT_DIR, default_robot, load_robot
+from app.planning.gait import GaitParams, plan
 from app.robot_import import import_urdf
 from app.robot_import.builder import build_robot
 from app.robot_import.checked import check_loads, save_checked
+from app.runtime.session import Session
 from app.servo.poses import stand_pose
-from app.session import Session
 from tests.test_cli import assert_one_line_user_error, run_main
 from tests.test_imported_robots import SAMPLES
 
@@ -227,7 +227,7 @@ def test_the_session_stand_pose_and_reset_start_from_the_robots_default(capsys):
         assert session.params == default
     finally:
         session.servo.disconnect()
-    from app.kinematics import forward_kinematics
+    from app.model.kinematics import forward_kinematics
 
     feet = forward_kinematics(stand_pose(robot), robot)
     np.testing.assert_allclose(feet[:, 2], -default.body_height_m, atol=1e-9)

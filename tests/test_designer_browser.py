@@ -12,10 +12,10 @@ import pytest
 import viser.transforms as tf
 from PIL import Image
 
-from app.gait import GaitParams, pose_at
-from app.kinematics import leg_chain_points
-from app.robot import LEGS
-from app.session import Session
+from app.model.kinematics import leg_chain_points
+from app.model.robot import LEGS
+from app.planning.gait import GaitParams, pose_at
+from app.runtime.session import Session
 from app.ui.designer import Designer
 from tests.browser_helpers import (
     canvas_is_rendered,

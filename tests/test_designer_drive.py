@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import viser.transforms as tf
 
-from app.gait_library import GAITS
-from app.session import Session
+from app.planning.gait_library import GAITS
+from app.runtime.session import Session
 from app.ui.controls import GAIT_FIELDS
 from tests.browser_helpers import running_designer, wait_until
 

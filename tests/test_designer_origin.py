@@ -11,7 +11,7 @@ import httpx
 import pytest
 import viser
 
-from app.session import Session
+from app.runtime.session import Session
 from app.ui.designer import Designer
 from app.ui.request_hook import RequestGuardMissingError, start_guarded_viser
 from tests.browser_helpers import free_port, running_designer, wait_until

@@ -10,8 +10,8 @@ import re
 import httpx
 import pytest
 
+from app.runtime.session import Session
 from app.servo.streamer import StreamState
-from app.session import Session
 from app.ui.token_gate import COOKIE_PREFIX
 from tests.browser_helpers import (
     PAGE_TIMEOUT_MS,

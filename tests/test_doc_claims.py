@@ -75,10 +75,10 @@ def _figure(pattern: str, text: str) -> float:
 def test_the_papers_experiment_gives_the_figures_the_docs_print():
     import math
 
-    from app.gait import GaitParams, plan
+    from app.model.robot import default_robot
     from app.physics.run import simulate
     from app.physics.settings import SimulationSettings
-    from app.robot import default_robot
+    from app.planning.gait import GaitParams, plan
 
     text = _page("physics_and_balance.md")
     section = text.split("## The paper's experiment", 1)[1].split("## ", 1)[0]

@@ -11,7 +11,7 @@ import viser.transforms as tf
 
 from app.api import ApiSettings, create_app
 from app.api.server import ApiServer
-from app.session import Session
+from app.runtime.session import Session
 from tests.browser_helpers import (
     free_port,
     open_designer,

@@ -10,8 +10,8 @@ import pytest
 from app.api import ApiSettings, create_app
 from app.api.app import STATIC_DIR
 from app.api.server import ApiServer
-from app.session import Session
-from app.ui.drive_panel import DRIVE_GAITS, drive_page_urls
+from app.runtime.session import Session
+from app.ui.panels.drive import DRIVE_GAITS, drive_page_urls
 from tests.browser_helpers import free_port, wait_until
 
 

@@ -9,15 +9,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from app.drive_planner import (
+from app.model.robot import default_robot
+from app.planning.drive_planner import (
     DriveCommand,
     DriveFrame,
     DriveLimits,
     DriveRefusedError,
     OnlinePlanner,
 )
-from app.gait import GaitParams, plan
-from app.robot import default_robot
+from app.planning.gait import GaitParams, plan
 
 ROBOT = default_robot()
 PARAMS = GaitParams()  # the paper's: T = 1 s, 20 keyframes, β = 0.5

@@ -10,8 +10,8 @@ import threading
 import numpy as np
 import pytest
 
-from app.drive_planner import DriveCommand, DriveFrame
-from app.gait import plan
+from app.planning.drive_planner import DriveCommand, DriveFrame
+from app.planning.gait import plan
 from app.servo.calibration import PlanRefusedError, validate_plan
 from app.servo.poses import stand_pose
 from app.servo.streamer import StreamState

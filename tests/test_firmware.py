@@ -23,7 +23,7 @@ import pytest
 import serial
 
 from app.cli import main
-from app.gait import plan
+from app.planning.gait import plan
 from app.servo.arduino_export import GAIT_HEADER, SKETCH_FILE, SKETCH_NAME, export_sketch
 from app.servo.calibration import default_servo_map, save_servo_map, validate_plan
 from app.servo.pca9685_counts import pulse_counts, step_us
@@ -357,7 +357,7 @@ def test_api_export_is_the_sketch_zip_behind_the_upload_checks(client, session):
 
 
 def test_the_robot_panel_exports_the_firmware_zip():
-    from app.session import Session
+    from app.runtime.session import Session
     from tests.browser_helpers import running_designer
 
     session = Session()

@@ -9,8 +9,8 @@ import zipfile
 
 import pytest
 
+from app.runtime.session import Session
 from app.servo.arduino_export import SKETCH_NAME, export_sketch
-from app.session import Session
 from tests.browser_helpers import open_designer, running_designer, wait_until
 
 pytestmark = pytest.mark.browser

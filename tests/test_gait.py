@@ -15,7 +15,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from app.gait import (
+from app.model.kinematics import IKStatus, forward_kinematics, inverse_kinematics
+from app.model.robot import JOINTS, LEGS, default_robot
+from app.planning.gait import (
     DIAGONAL_PAIRS,
     GaitParams,
     ProblemKind,
@@ -26,8 +28,6 @@ from app.gait import (
     swing_position,
     swing_velocity,
 )
-from app.kinematics import IKStatus, forward_kinematics, inverse_kinematics
-from app.robot import JOINTS, LEGS, default_robot
 
 PAPER = GaitParams(stride_m=0.1, period_s=1.0, duty=0.5)  # section 5: a = 0.1 m, T = 1 s
 LEG = {name: i for i, name in enumerate(LEGS)}

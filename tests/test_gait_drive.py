@@ -16,10 +16,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from app.gait import GaitParams, foot_and_body_world, plan, pose_at, swing_position
-from app.gait_library import GAIT_NAMES, GAITS
-from app.kinematics import inverse_kinematics
-from app.robot import LEGS, Robot, default_robot
+from app.model.kinematics import inverse_kinematics
+from app.model.robot import LEGS, Robot, default_robot
+from app.planning.gait import GaitParams, foot_and_body_world, plan, pose_at, swing_position
+from app.planning.gait_library import GAIT_NAMES, GAITS
 
 
 @pytest.fixture(scope="module")

@@ -9,10 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from app.default_gait import robot_default_gait
-from app.gait import GaitParams, plan, swing_position
-from app.kinematics import IKStatus, forward_kinematics
-from app.robot import (
+from app.model.kinematics import IKStatus, forward_kinematics
+from app.model.robot import (
     JOINTS,
     LEG_SIGN_X,
     LEG_SIGN_Y,
@@ -22,6 +20,8 @@ from app.robot import (
     load_robot,
     load_urdf,
 )
+from app.planning.default_gait import robot_default_gait
+from app.planning.gait import GaitParams, plan, swing_position
 from app.servo.poses import stand_pose
 from tests.urdf_factory import SYNTHETIC_ROBOTS, write_robot, yourdfpy_feet
 
@@ -209,7 +209,7 @@ def test_the_stand_pose_of_every_synthetic_robot(robots, name):
     pose = stand_pose(robot)
     feet = forward_kinematics(pose, robot)
     np.testing.assert_allclose(feet[:, :2], robot.stance_anchor_m[:, :2], atol=1e-9)
-    # At the body height of its default gait (app.default_gait), the gait's mid-support.
+    # At the body height of its default gait (app.planning.default_gait), the gait's mid-support.
     np.testing.assert_allclose(feet[:, 2], -robot_default_gait(robot).body_height_m, atol=1e-9)
 
 

@@ -15,8 +15,8 @@ import pytest
 import trimesh
 import yourdfpy
 
-from app.paths import user_robots_dir
-from app.robot import LEGS, load_robot
+from app.core.paths import user_robots_dir
+from app.model.robot import LEGS, load_robot
 from app.robot_import import RobotImportError, import_urdf
 from app.robot_import.packages import PackagePaths, parse_package_flag
 from tests.test_cli import assert_one_line_user_error, run_main

@@ -1,5 +1,5 @@
 """Imported robots load as Trotter robots: the importer's folders (app.robot_import) read by
-app.robot give the same joint map, base frame and feet as the import found, the FK equals
+app.model.robot give the same joint map, base frame and feet as the import found, the FK equals
 yourdfpy's, a sensible trot plans feasibly, and the physics check runs it."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.gait import plan
-from app.kinematics import forward_kinematics, inverse_kinematics
+from app.model.kinematics import forward_kinematics, inverse_kinematics
+from app.model.robot import LEGS, Robot, load_robot, load_urdf
 from app.physics import SimulationSettings, simulate
-from app.robot import LEGS, Robot, load_robot, load_urdf
+from app.planning.gait import plan
 from app.robot_import import import_urdf
 from tests.test_gait_general import sensible_gait
 from tests.urdf_factory import yourdfpy_feet

@@ -7,8 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from app.robot_import import import_urdf
-from app.session import Session
-from app.ui.robot_model_panel import ROBOT_LABEL
+from app.runtime.session import Session
+from app.ui.panels.robot_model import ROBOT_LABEL
 from tests.browser_helpers import open_designer, running_designer, wait_until
 from tests.test_imported_robots import SAMPLES
 from tests.test_robot_panel_notice_browser import choose

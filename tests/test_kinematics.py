@@ -13,8 +13,8 @@ import yourdfpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.kinematics import IKStatus, forward_kinematics, inverse_kinematics, knee_signs
-from app.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, Robot, default_robot, load_robot
+from app.model.kinematics import IKStatus, forward_kinematics, inverse_kinematics, knee_signs
+from app.model.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, Robot, default_robot, load_robot
 
 URDF_NAME = "little_quadruped.urdf"
 RF = LEGS.index("RF")

@@ -11,53 +11,28 @@ from pathlib import Path
 
 APP = Path(__file__).resolve().parents[1] / "app"
 
-# Stage (the first name under ``app``) -> the stages it must never import.
-_ABOVE_THE_MODEL = {
-    "servo", "physics", "tuning", "ui", "api", "cli", "session", "drive_session", "presets",
-    "__main__",
-}  # fmt: skip
-_ABOVE_THE_HARDWARE = {"tuning", "ui", "api", "cli", "session", "drive_session", "__main__"}
+# The layers from the bottom (the first name under ``app``): each may import the ones before it,
+# never one after it.
+LAYERS = (
+    "core",  # data folder, atomic files, timers, signals, lazy exports
+    "model",  # robot geometry, URDF, kinematics, mass, robot and servo libraries
+    "planning",  # gait, body path, sway, default gait, online planner, presets
+    "robot_import",  # its check derives the imported robot's default gait
+    "servo",
+    "physics",
+    "tuning",  # runs the physics check; knows nothing of the servos
+    "runtime",  # session, drive session
+    "access",  # settings, tokens, Host, Origin and port rules: below both front ends
+    "api",
+    "ui",  # the designer serves the API beside it
+    "cli",
+    "__main__",  # the top: `python -m app`
+)
+# Beyond the order: the tuner never reaches for the servos.
+_ALSO_FORBIDDEN = {"tuning": {"servo"}}
 FORBIDDEN: dict[str, set[str]] = {
-    "lazy_exports": _ABOVE_THE_MODEL
-    | {"robot", "kinematics", "balance", "gait", "robot_import", "paths"},
-    "files": _ABOVE_THE_MODEL | {"robot", "kinematics", "balance", "gait"},
-    "realtime": _ABOVE_THE_MODEL | {"robot", "kinematics", "balance", "gait"},
-    "signals": _ABOVE_THE_MODEL | {"robot", "kinematics", "balance", "gait"},
-    "wrong_tokens": _ABOVE_THE_MODEL | {"robot", "kinematics", "balance", "gait"},
-    # Who may reach the servers (Host, Origin, serial ports): below both front ends.
-    "access": _ABOVE_THE_MODEL
-    | {"robot", "kinematics", "balance", "gait", "robot_import", "robot_library", "servo_library"},
-    "paths": _ABOVE_THE_MODEL
-    | {"robot", "kinematics", "balance", "gait", "robot_import", "robot_library"},
-    "urdf_joints": _ABOVE_THE_MODEL | {"robot", "kinematics", "balance", "gait"},
-    "robot": _ABOVE_THE_MODEL | {"kinematics", "balance", "gait"},
-    "servo_library": _ABOVE_THE_MODEL
-    | {"kinematics", "balance", "gait", "robot_import", "robot_library"},
-    "robot_library": _ABOVE_THE_MODEL | {"kinematics", "balance", "gait"},
-    # Its check (robot_import.checked) derives the imported robot's default gait.
-    "robot_import": _ABOVE_THE_MODEL | {"kinematics", "balance", "gait"},
-    "kinematics": _ABOVE_THE_MODEL | {"balance", "gait"},
-    "gait_library": _ABOVE_THE_MODEL | {"robot", "kinematics", "balance", "gait", "body_path"},
-    "body_path": _ABOVE_THE_MODEL | {"balance", "gait"},
-    "balance": _ABOVE_THE_MODEL | {"gait"},
-    # The servo check stands the robot (app.servo.poses) and weighs it (app.balance).
-    "servo_strength": _ABOVE_THE_HARDWARE | {"physics"},
-    "gait": _ABOVE_THE_MODEL,
-    # A robot's default gait: planned from its model (robot, kinematics, gait, balance) only.
-    "default_gait": _ABOVE_THE_MODEL | {"robot_import", "robot_library", "drive_planner"},
-    # The online planner drives the model one keyframe at a time; its session streams it.
-    "drive_planner": _ABOVE_THE_MODEL,
-    "drive_session": {"ui", "api", "cli", "session", "__main__"},
-    "servo": _ABOVE_THE_HARDWARE,
-    "physics": _ABOVE_THE_HARDWARE,
-    # The tuner runs the physics check; it knows nothing of the servos or the front ends.
-    "tuning": {"servo", "ui", "api", "cli", "session", "drive_session", "__main__"},
-    "session": {"ui", "api", "cli", "__main__"},
-    "presets": {"tuning", "ui", "api", "cli", "session", "drive_session", "__main__"},
-    "api": {"ui", "cli", "__main__"},
-    "ui": {"cli", "__main__"},
-    "cli": {"__main__"},
-    "__main__": set(),  # the top: `python -m app`
+    layer: set(LAYERS[index + 1 :]) | _ALSO_FORBIDDEN.get(layer, set())
+    for index, layer in enumerate(LAYERS)
 }
 
 
@@ -107,7 +82,7 @@ def imported_modules(source: str, module: str, is_package: bool) -> set[str]:
 
 
 def layer_violations(root: Path) -> list[str]:
-    """``"app/gait.py imports app.cli.common"`` for each import against ``FORBIDDEN``."""
+    """``"app/planning/gait.py imports app.cli.common"`` for each import against ``FORBIDDEN``."""
     violations = []
     for path in sorted(root.rglob("*.py")):
         module = module_name(path, root)
@@ -131,21 +106,22 @@ def test_every_stage_of_the_package_has_a_rule():
 
 def test_the_check_sees_lazy_relative_and_importlib_imports(tmp_path):
     root = tmp_path / "app"
-    (root / "servo").mkdir(parents=True)
-    (root / "cli").mkdir()
-    for folder in (root, root / "servo", root / "cli"):
+    for package in ("servo", "cli", "planning", "model"):
+        (root / package).mkdir(parents=True)
+    for folder in (root, *root.iterdir()):
         (folder / "__init__.py").write_text("")
-    (root / "gait.py").write_text("def f():\n    from app.cli import common\n")
+    (root / "planning" / "gait.py").write_text("def f():\n    from app.cli import common\n")
     (root / "servo" / "commands.py").write_text("from ..ui import designer\n")
     (root / "servo" / "late.py").write_text(
         "import importlib\nimportlib.import_module('app.api.app')\n"
     )
-    (root / "kinematics.py").write_text("from app import session\n")
+    (root / "model" / "kinematics.py").write_text("from app.runtime import session\n")
     (root / "cli" / "serve.py").write_text("from app.ui.designer import Designer\n")  # allowed
     assert layer_violations(root) == [
-        "app/gait.py imports app.cli",
-        "app/gait.py imports app.cli.common",
-        "app/kinematics.py imports app.session",
+        "app/model/kinematics.py imports app.runtime",
+        "app/model/kinematics.py imports app.runtime.session",
+        "app/planning/gait.py imports app.cli",
+        "app/planning/gait.py imports app.cli.common",
         "app/servo/commands.py imports app.ui",
         "app/servo/commands.py imports app.ui.designer",
         "app/servo/late.py imports app.api.app",

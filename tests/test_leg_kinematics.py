@@ -12,14 +12,14 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from app.kinematics import (
+from app.model.kinematics import (
     IKStatus,
     forward_kinematics,
     inverse_kinematics,
     leg_chain_points,
     leg_plane_height_m,
 )
-from app.robot import (
+from app.model.robot import (
     JOINT_NAMES,
     LEGS,
     Robot,
@@ -371,7 +371,7 @@ def test_the_stance_anchor_is_under_the_shoulder_axis_at_the_upright_foots_y(rob
 @pytest.mark.parametrize("name", [*NAMES, "paper"])
 def test_the_stance_the_knee_branch_is_chosen_for_is_the_iks(robots, name):
     # robot.py checks the stance against the limits with its own closed form (it sits below
-    # app.kinematics): the same angles as the IK's.
+    # app.model.kinematics): the same angles as the IK's.
     robot = default_robot() if name == "paper" else robots[name]
     stance = robot.stance_anchor_m.copy()
     stance[:, 2] = -robot.default_body_height_m

@@ -12,8 +12,8 @@ import re
 import numpy as np
 import pytest
 
-from app.gait import GaitParams, plan
-from app.robot import default_robot
+from app.model.robot import default_robot
+from app.planning.gait import GaitParams, plan
 from app.servo.calibration import (
     JOINT_NAMES,
     CalibrationError,

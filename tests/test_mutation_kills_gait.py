@@ -9,8 +9,8 @@ import re
 import numpy as np
 import pytest
 
-from app.gait import GaitParams, plan
-from app.robot import JOINTS, LEGS, default_robot
+from app.model.robot import JOINTS, LEGS, default_robot
+from app.planning.gait import GaitParams, plan
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ from fastapi.testclient import TestClient
 from app.access.hosts import HostPolicy, is_loopback
 from app.api import ApiSettings, create_app
 from app.api.deps import EMERGENCY_PATHS
-from app.gait import GaitParams
-from app.session import Session
+from app.planning.gait import GaitParams
+from app.runtime.session import Session
 
 REMOTE = ApiSettings(host="0.0.0.0", token="T" * 32)
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from app.cli import main
-from app.gait import GaitParams, plan
+from app.model.robot import DEFAULT_ROBOT_DIR
 from app.physics import SimulationSettings, start_simulation
-from app.robot import DEFAULT_ROBOT_DIR
+from app.planning.gait import GaitParams, plan
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.gait import GaitParams, plan
 from app.physics.metrics import body_travel_m, roll_pitch_yaw
 from app.physics.run import simulate
 from app.physics.settings import SimulationSettings
+from app.planning.gait import GaitParams, plan
 
 SETTINGS = SimulationSettings(cycles=4)
 

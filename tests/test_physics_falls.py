@@ -18,10 +18,10 @@ import pytest
 import trimesh
 import yourdfpy
 
-from app.gait import GaitParams, plan
+from app.model.robot import LEGS, Robot, load_robot
 from app.physics import SimulationSettings, simulate
 from app.physics.metrics import FALL_HEIGHT_SHARE, compute_metrics
-from app.robot import LEGS, Robot, load_robot
+from app.planning.gait import GaitParams, plan
 from app.robot_import import import_urdf
 from tests.test_physics_metrics import _about, _standing_record
 

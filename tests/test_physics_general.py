@@ -7,10 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from app.gait import plan
-from app.kinematics import forward_kinematics
+from app.model.kinematics import forward_kinematics
+from app.model.robot import Robot, load_robot
 from app.physics import SimulationSettings, build_model, commanded_angles, simulate
-from app.robot import Robot, load_robot
+from app.planning.gait import plan
 from tests.test_gait_general import sensible_gait
 from tests.urdf_factory import SYNTHETIC_ROBOTS, write_robot
 

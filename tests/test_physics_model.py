@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from app.kinematics import forward_kinematics
+from app.model.kinematics import forward_kinematics
+from app.model.robot import LEGS, default_robot, load_urdf
 from app.physics import build_model, mjcf_from_robot
-from app.robot import LEGS, default_robot, load_urdf
 
 
 @pytest.fixture(scope="module")

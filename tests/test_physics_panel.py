@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import viser
 
-from app.gait import GaitParams, plan
 from app.physics import SimulationSettings, simulate
-from app.session import Session
-from app.ui.physics_panel import (
+from app.planning.gait import GaitParams, plan
+from app.runtime.session import Session
+from app.ui.panels.physics import (
     GHOST_OFFSET_M,
     STALE_TEXT,
     PhysicsPanel,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.session import Session
-from app.ui.physics_panel import STALE_TEXT
+from app.runtime.session import Session
+from app.ui.panels.physics import STALE_TEXT
 from tests.browser_helpers import (
     open_designer,
     running_designer,

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from app.gait import GaitParams, plan
+from app.model.robot import default_robot
 from app.physics import SimulationSettings, build_model, mjcf_from_robot, simulate
 from app.physics.model import ContactSettings, robot_mass_kg
-from app.robot import default_robot
+from app.planning.gait import GaitParams, plan
 
 ROBOT = default_robot()
 # Taken with the code before perturbations existed, for the built-in robot's URDF below, and

@@ -11,7 +11,7 @@ import threading
 import numpy as np
 import pytest
 
-from app.gait import GaitParams, plan
+from app.model.robot import default_robot
 from app.physics import (
     InfeasiblePlanError,
     PhysicsProcessError,
@@ -20,7 +20,7 @@ from app.physics import (
     simulate,
     start_simulation,
 )
-from app.robot import default_robot
+from app.planning.gait import GaitParams, plan
 
 
 def _finite(value) -> bool:

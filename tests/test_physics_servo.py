@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from app.model.robot import DEFAULT_ROBOT_DIR, RobotModelError, default_robot, load_robot
 from app.physics import build_model
-from app.robot import DEFAULT_ROBOT_DIR, RobotModelError, default_robot, load_robot
 
 
 def _robot_folder(tmp_path, servo: dict):

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from app.gait import GaitParams
-from app.presets import (
+from app.planning.gait import GaitParams
+from app.planning.presets import (
     PRESET_FORMAT,
     PresetError,
     list_presets,
@@ -15,7 +15,7 @@ from app.presets import (
     presets_dir,
     save_preset,
 )
-from app.session import Session
+from app.runtime.session import Session
 from tests.browser_helpers import running_designer
 
 

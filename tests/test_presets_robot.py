@@ -9,10 +9,11 @@ import shutil
 
 import pytest
 
-from app.default_gait import robot_default_gait
-from app.gait import GaitParams
-from app.paths import user_robots_dir
-from app.presets import (
+from app.core.paths import user_robots_dir
+from app.model.robot import load_robot
+from app.planning.default_gait import robot_default_gait
+from app.planning.gait import GaitParams
+from app.planning.presets import (
     PRESET_FORMAT,
     PresetError,
     load_preset,
@@ -20,8 +21,7 @@ from app.presets import (
     presets_dir,
     save_preset,
 )
-from app.robot import load_robot
-from app.session import Session
+from app.runtime.session import Session
 from tests.browser_helpers import running_designer
 from tests.test_cli import assert_one_line_user_error, run_main
 from tests.test_default_gait import PUPPER

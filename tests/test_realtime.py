@@ -8,8 +8,8 @@ import threading
 import pytest
 
 from app.cli import build_parser
-from app.realtime import HOW_TO_GRANT, ask_for_realtime, is_realtime
-from app.session import Session
+from app.core.realtime import HOW_TO_GRANT, ask_for_realtime, is_realtime
+from app.runtime.session import Session
 from tests.browser_helpers import running_designer
 
 

@@ -14,9 +14,8 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from app.gait import GaitParams
-from app.kinematics import forward_kinematics
-from app.robot import (
+from app.model.kinematics import forward_kinematics
+from app.model.robot import (
     DEFAULT_ROBOT_DIR,
     JOINTS,
     LEGS,
@@ -24,6 +23,7 @@ from app.robot import (
     default_robot,
     load_robot,
 )
+from app.planning.gait import GaitParams
 from app.servo.poses import stand_pose, zero_pose
 from tests.urdf_factory import SYNTHETIC_ROBOTS, write_robot, yourdfpy_feet
 

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from app.robot import DEFAULT_ROBOT_DIR, LEGS
+from app.model.robot import DEFAULT_ROBOT_DIR, LEGS
+from app.model.servo_library import servo_model
 from app.robot_import import RobotBuildError, import_urdf
 from app.robot_import.builder import LinkMasses, build_robot
 from app.robot_import.inertia import inertia_problem
 from app.servo.calibration import load_servo_map
-from app.servo_library import servo_model
 
 PAPER = {"b_m": 0.085, "w_m": 0.07, "h_m": 0.02, "l1_m": 0.02, "l2_m": 0.075, "l3_m": 0.075}
 BUILTIN_URDF = DEFAULT_ROBOT_DIR / "little_quadruped.urdf"

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from app.robot import LEGS
+from app.model.robot import LEGS
 from app.robot_import import ImportResult, RobotImportError, import_urdf
 from app.robot_import.inertia import inertia_problem
 from app.servo.calibration import load_servo_map

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from app.robot import DEFAULT_ROBOT_DIR, ServoSpec
+from app.model.robot import DEFAULT_ROBOT_DIR, ServoSpec
+from app.model.robot_library import RobotLibraryError, list_robots, resolve_robot
+from app.model.servo_library import KGF_CM_TO_NM, ServoLibraryError, servo_library, servo_model
 from app.robot_import import RobotFolder, RobotFolderError, import_urdf_text
 from app.robot_import.builder import build_robot
-from app.robot_library import RobotLibraryError, list_robots, resolve_robot
-from app.servo_library import KGF_CM_TO_NM, ServoLibraryError, servo_library, servo_model
 from tests.urdf_samples import Sample
 
 PAPER = (0.085, 0.07, 0.02, 0.02, 0.075, 0.075)

@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import pytest
 
-from app.paths import user_robots_dir
-from app.robot import DEFAULT_ROBOT_DIR
+from app.core.paths import user_robots_dir
+from app.model.robot import DEFAULT_ROBOT_DIR
+from app.model.robot_library import list_robots
 from app.robot_import import import_urdf
 from app.robot_import.builder import build_robot
 from app.robot_import.checked import save_checked
-from app.robot_library import list_robots
-from app.session import Session
-from app.ui.robot_model_panel import ROBOT_LABEL
+from app.runtime.session import Session
+from app.ui.panels.robot_model import ROBOT_LABEL
 from tests.browser_helpers import open_designer, running_designer, wait_until
 from tests.test_robot_panel_notice_browser import choose, text_input
 
@@ -84,7 +84,7 @@ def test_the_panel_follows_a_switch_from_elsewhere(name):
     save_checked(getattr(made, "folder", made))
     session = Session()
     with running_designer(session) as designer:
-        from app.robot import load_robot
+        from app.model.robot import load_robot
 
         session.set_robot(load_robot(user_robots_dir() / name), source="api")
         panel = designer.robot_model.controls
@@ -108,8 +108,8 @@ def test_the_panel_follows_a_switch_from_elsewhere(name):
 
 def test_the_panel_shows_the_servo_check_warning_of_an_overloaded_robot():
     """A 5 kg robot on SG90s: the panel says what `trotter robot new` says, naming the servo."""
-    from app.robot import load_robot
-    from app.servo_strength import check_servo
+    from app.model.robot import load_robot
+    from app.servo.strength import check_servo
 
     save_checked(build_robot("heavy_micro", 0.1, 0.08, 0.02, 0.02, 0.09, 0.09, "SG90", 5.0))
     session = Session()

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from app.api.deps import ApiSettings, remote_hardware_refusal
+from app.runtime.session import Session
 from app.servo.streamer import StreamState
-from app.session import Session
 from tests.browser_helpers import running_designer, wait_until
 
 

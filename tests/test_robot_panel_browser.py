@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from app.runtime.session import Session
 from app.servo.streamer import StreamState
-from app.session import Session
 from tests.browser_helpers import open_designer, running_designer, wait_until
 
 pytestmark = pytest.mark.browser

@@ -11,8 +11,8 @@ import time
 
 import pytest
 
+from app.runtime.session import Session
 from app.servo.streamer import StreamState
-from app.session import Session
 from app.ui.designer import CHART_EVERY_TICKS
 from tests.browser_helpers import STATE_TIMEOUT_S, open_designer, running_designer, wait_until
 from tests.servo_emulator import PtyEmulator

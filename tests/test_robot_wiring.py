@@ -12,17 +12,17 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.api import ApiSettings, create_app
-from app.default_gait import robot_default_gait
-from app.gait import GaitParams
-from app.paths import user_robots_dir
-from app.presets import list_presets, load_preset, presets_dir, save_preset
-from app.robot import DEFAULT_ROBOT_DIR, default_robot, load_robot
+from app.core.paths import user_robots_dir
+from app.model.robot import DEFAULT_ROBOT_DIR, default_robot, load_robot
+from app.model.robot_library import list_robots, resolve_robot
+from app.planning.default_gait import robot_default_gait
+from app.planning.gait import GaitParams
+from app.planning.presets import list_presets, load_preset, presets_dir, save_preset
 from app.robot_import.builder import build_robot
-from app.robot_library import list_robots, resolve_robot
+from app.runtime.session import Session, SessionChange
 from app.servo.calibration import SERVO_MAP_FILE, load_servo_map, servo_map_path
 from app.servo.controller import ServoController
 from app.servo.streamer import StreamError
-from app.session import Session, SessionChange
 from tests.api_helpers import bearer
 from tests.test_cli import assert_one_line_user_error, run_main
 
@@ -340,10 +340,10 @@ def test_api_imports_urdf_text(api):
     assert any("not found" in w for w in report["warnings"])  # no server file read for meshes
     uploaded = load_robot(user_robots_dir() / "uploaded")
     assert uploaded.l2_m == 0.075
-    # Its own default gait, derived at import and kept in its folder (app.default_gait).
+    # Its own default gait, derived at import and kept in its folder (app.planning.default_gait).
     assert GaitParams.model_validate(report["default_gait"]) == robot_default_gait(uploaded)
     # The servo check of its stand pose, as `trotter robot import` prints it.
-    from app.servo_strength import check_servo
+    from app.servo.strength import check_servo
 
     assert report["servo_check"] == json.loads(json.dumps(check_servo(uploaded).to_dict()))
     assert session.robot.name == "little_quadruped"  # importing does not switch

@@ -8,8 +8,8 @@ import viser
 import viser.transforms as tf
 from viser.extras import ViserUrdf
 
-from app.gait import GaitParams, plan, pose_at
-from app.robot import default_robot, load_robot
+from app.model.robot import default_robot, load_robot
+from app.planning.gait import GaitParams, plan, pose_at
 from app.ui.fast_urdf import FastViserUrdf
 from app.ui.plots import _with_now, sample_cycle
 from app.ui.scene import RobotScene, ScenePose, loop_cycles

@@ -3,7 +3,7 @@ no traceback, within a few seconds (as ``systemctl stop`` or ``docker stop`` sen
 
 SIGTERM used to raise an exception into whatever ran: a library catching BaseException during
 the start-up's imports swallowed it, and serve slept on for good with SIGTERM ignored. Now it
-is an event (``app.signals``) that serve waits on and checks between the parts of its start-up;
+is an event (``app.core.signals``) that serve waits on and checks between the parts of its start-up;
 one that comes while Python still loads the command (nothing has started) ends it at once.
 The moments are the start-up's own (each line it prints, the API answering) and fixed delays
 spread over it, which land wherever the start-up happens to be on this machine.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import serial
 
-from app.gait import plan
+from app.planning.gait import plan
 from app.servo.backends import BackendError, SerialBackend, SimBackend, list_ports
 from app.servo.calibration import default_lx16a_servo_map, default_servo_map, validate_plan
 from app.servo.protocols import PROTOCOLS, get_protocol

@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.gait import GaitParams, plan
-from app.robot import DEFAULT_ROBOT_DIR, default_robot
+from app.model.robot import DEFAULT_ROBOT_DIR, default_robot
+from app.planning.gait import GaitParams, plan
 from app.servo.calibration import (
     JOINT_NAMES,
     LX16A_US_PER_RAD,

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.gait import GaitParams, plan
+from app.planning.gait import GaitParams, plan
 from app.servo.calibration import JOINT_NAMES, default_servo_map, validate_plan
 from tests.servo_emulator import PtyEmulator
 

@@ -8,8 +8,8 @@ import threading
 import numpy as np
 import pytest
 
-from app.gait import GaitParams, plan
-from app.robot import default_robot
+from app.model.robot import default_robot
+from app.planning.gait import GaitParams, plan
 from app.servo.backends import BackendError
 from app.servo.calibration import CalibrationError, PlanRefusedError, default_servo_map
 from app.servo.controller import BACKEND_KINDS, ServoController

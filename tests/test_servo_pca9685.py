@@ -15,7 +15,8 @@ from fastapi.testclient import TestClient
 from smbus2 import i2c_msg
 
 from app.api import ApiSettings, create_app
-from app.gait import plan
+from app.planning.gait import plan
+from app.runtime.session import Session
 from app.servo.backends import BackendError, SimBackend
 from app.servo.calibration import (
     JOINT_NAMES,
@@ -43,7 +44,6 @@ from app.servo.pca9685 import (
 from app.servo.pca9685_backend import Pca9685Backend, Pca9685Settings
 from app.servo.pca9685_counts import step_us
 from app.servo.streamer import Streamer, StreamState
-from app.session import Session
 from tests.pca9685_emulator import Pca9685Emulator
 
 INTERVAL_S = 0.02

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from app.gait import plan
+from app.planning.gait import plan
 from app.servo.calibration import JOINT_NAMES, PlanRefusedError, default_servo_map, validate_plan
 from app.servo.pca9685_counts import (
     actual_frequency_hz,

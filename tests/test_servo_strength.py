@@ -1,4 +1,4 @@
-"""Is the servo strong enough? The stand pose's holding torques (app.servo_strength) against
+"""Is the servo strong enough? The stand pose's holding torques (app.servo.strength) against
 lever arms worked out by hand, the warning and suggestion at import, servo files of the user's
 own (and bad ones refused in one line), and the library's datasheet figures."""
 
@@ -12,18 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.kinematics import leg_chain_points
-from app.paths import user_robots_dir
-from app.robot import JOINTS, LEGS, Robot, load_robot
-from app.robot_import import import_urdf
-from app.servo_library import (
+from app.core.paths import user_robots_dir
+from app.model.kinematics import leg_chain_points
+from app.model.robot import JOINTS, LEGS, Robot, load_robot
+from app.model.servo_library import (
     KGF_CM_TO_NM,
     ServoLibraryError,
     load_servo_file,
     resolve_servo,
     servo_library,
 )
-from app.servo_strength import (
+from app.robot_import import import_urdf
+from app.servo.strength import (
     GRAVITY_M_S2,
     WARN_FRACTION,
     check_servo,

@@ -32,11 +32,11 @@ import pytest
 import app.servo.controller as controller_module
 from app.api import ApiSettings, create_app
 from app.api.server import ApiServer
-from app.gait import GaitParams, GaitPlan
+from app.planning.gait import GaitParams, GaitPlan
+from app.runtime.session import Session, SessionChange
 from app.servo.backends import SimBackend
 from app.servo.calibration import ServoMap
 from app.servo.protocols import Targets
-from app.session import Session, SessionChange
 from app.ui.controls import GAIT_FIELDS
 from tests.browser_helpers import (
     STATE_TIMEOUT_S,
@@ -347,8 +347,8 @@ def test_soak_two_browsers_and_an_api_client(chromium, monkeypatch, capfd):
 
 def test_the_stray_frame_check_catches_what_it_must():
     """The soak's frame check flags moves of an infeasible plan or outside the calibration."""
-    from app.gait import plan
-    from app.robot import default_robot
+    from app.model.robot import default_robot
+    from app.planning.gait import plan
 
     robot = default_robot()
     feasible = plan(GaitParams(), robot)

@@ -18,9 +18,9 @@ import pytest
 import yourdfpy
 from lxml import etree
 
-from app.gait import GaitPlan, plan, pose_at
-from app.kinematics import forward_kinematics, inverse_kinematics
-from app.robot import LEGS, Robot, RobotModelError, default_robot, load_robot
+from app.model.kinematics import forward_kinematics, inverse_kinematics
+from app.model.robot import LEGS, Robot, RobotModelError, default_robot, load_robot
+from app.planning.gait import GaitPlan, plan, pose_at
 from app.robot_import import import_urdf
 from tests.test_gait_general import sensible_gait
 from tests.urdf_samples import Sample

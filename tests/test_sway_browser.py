@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.session import Session
+from app.runtime.session import Session
 from tests.browser_helpers import (
     open_designer,
     running_designer,

@@ -17,8 +17,8 @@ import pytest
 from optuna.trial import TrialState
 
 from app.cli import main
-from app.gait import GaitParams
-from app.presets import PRESET_FORMAT, load_preset_file, save_preset
+from app.planning.gait import GaitParams
+from app.planning.presets import PRESET_FORMAT, load_preset_file, save_preset
 
 TINY = ("--worlds", "1", "--cycles", "1")
 

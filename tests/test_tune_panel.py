@@ -16,20 +16,20 @@ import viser
 from fastapi.testclient import TestClient
 
 from app.api import ApiSettings, create_app
-from app.gait import GaitParams
-from app.presets import list_presets, load_preset, presets_dir, save_preset
-from app.robot import default_robot
+from app.model.robot import default_robot
+from app.planning.gait import GaitParams
+from app.planning.presets import list_presets, load_preset, presets_dir, save_preset
 from app.robot_import.builder import build_robot
 from app.robot_import.checked import save_checked
-from app.session import Session
+from app.runtime.session import Session
 from app.tuning.space import TuningError, default_bounds, search_space
 from app.tuning.spec import make_spec
 from app.tuning.study import TrialRecord
 from app.tuning.tuner import TuningStatus
-from app.ui.physics_panel import PhysicsPanel
-from app.ui.tune_panel import IDLE_TEXT, TunePanel, build_tune_controls
-from app.ui.tune_setup import YAW_RATE_SCALE, setup_from_display, setup_spec, tune_params
-from app.ui.tune_view import (
+from app.ui.panels.physics import PhysicsPanel
+from app.ui.panels.tune import IDLE_TEXT, TunePanel, build_tune_controls
+from app.ui.panels.tune_setup import YAW_RATE_SCALE, setup_from_display, setup_spec, tune_params
+from app.ui.panels.tune_view import (
     GaitFigures,
     current_figures,
     figures_markdown,

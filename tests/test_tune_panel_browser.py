@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from app.session import Session
+from app.runtime.session import Session
 from tests.browser_helpers import (
     open_designer,
     running_designer,

@@ -13,8 +13,8 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from app.gait import GaitParams
-from app.robot import default_robot
+from app.model.robot import default_robot
+from app.planning.gait import GaitParams
 from app.tuning.spec import make_spec
 from app.tuning.study import make_storage
 from app.tuning.tuner import TuningManager, TuningRun

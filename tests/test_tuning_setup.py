@@ -10,9 +10,9 @@ import pytest
 from pydantic import Field
 
 import app.tuning.space as space
-from app.gait import GaitParams, plan
+from app.model.robot import default_robot
 from app.physics import SimulationSettings, simulate
-from app.robot import default_robot
+from app.planning.gait import GaitParams, plan
 from app.tuning.evaluate import Candidate, candidate_params, evaluate_gait
 from app.tuning.score import (
     ScoreSettings,

@@ -12,15 +12,15 @@ import yourdfpy
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from app.robot import DEFAULT_ROBOT_DIR, RobotModelError, load_joint_tree
-from app.urdf_joints import JointTree, MalformedXmlError, UrdfReadError, read_joint_tree
+from app.model.robot import DEFAULT_ROBOT_DIR, RobotModelError, load_joint_tree
+from app.model.urdf_joints import JointTree, MalformedXmlError, UrdfReadError, read_joint_tree
 
 URDF = DEFAULT_ROBOT_DIR / "little_quadruped.urdf"
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 
 
 def _yourdfpy(path: Path, scene_graph: bool = True) -> yourdfpy.URDF:
-    """As ``app.robot.load_urdf`` reads it; or parsed only (yourdfpy's scene graph fails on
+    """As ``app.model.robot.load_urdf`` reads it; or parsed only (yourdfpy's scene graph fails on
     some mixes of floating and planar joints that no Trotter robot has)."""
     return yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=scene_graph)
 

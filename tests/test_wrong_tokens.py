@@ -9,9 +9,9 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
+from app.access.wrong_tokens import MAX_WRONG, WrongTokens
 from app.api import ApiSettings, create_app
-from app.session import Session
-from app.wrong_tokens import MAX_WRONG, WrongTokens
+from app.runtime.session import Session
 from tests.api_helpers import bearer, session_in
 from tests.test_designer_origin import remote_designer
 from tests.viser_client import try_to_set

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.robot import DEFAULT_ROBOT_DIR, FORWARD_ROTATIONS, LEG_SIGN_X, LEG_SIGN_Y, LEGS
+from app.model.robot import DEFAULT_ROBOT_DIR, FORWARD_ROTATIONS, LEG_SIGN_X, LEG_SIGN_Y, LEGS
 
 STYLE_LEGS = {
     "ours": ("LF", "RF", "RH", "LH"),

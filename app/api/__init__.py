@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from app.api.settings import ApiSettings
+from app.access.settings import ApiSettings
 
 if TYPE_CHECKING:
     from app.api.app import create_app

@@ -29,11 +29,11 @@ from starlette.middleware.base import RequestResponseEndpoint
 from starlette.requests import ClientDisconnect
 
 from app.access.hosts import HostPolicy
-from app.api import calibration, drive, export, gait, robot, robots, tune
 from app.api.deps import EMERGENCY_PATHS, ApiSettings
 from app.api.edge import EdgeGuard, local_of
-from app.robot import ASSETS_DIR
-from app.session import Session
+from app.api.routers import calibration, drive, export, gait, robots, servo_link, tune
+from app.model.robot import ASSETS_DIR
+from app.runtime.session import Session
 
 STATIC_DIR = (
     ASSETS_DIR.parent / "static"
@@ -148,7 +148,7 @@ def create_app(session: Session, settings: ApiSettings | None = None) -> FastAPI
             "designer_port": settings.designer_port,
         }
 
-    routers = (gait.router, robot.router, robots.router, calibration.router, export.router)
+    routers = (gait.router, servo_link.router, robots.router, calibration.router, export.router)
     for router in (*routers, tune.router, drive.router):
         app.include_router(router)
 

@@ -12,13 +12,13 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel
 from starlette.requests import HTTPConnection
 
-# The settings and the remote-hardware rule live without FastAPI in app.api.settings.
-from app.api.settings import (  # noqa: F401 - re-exported
+# The settings and the remote-hardware rule live without FastAPI in app.access.settings.
+from app.access.settings import (  # noqa: F401 - re-exported
     IMPORT_PATH,
     ApiSettings,
     remote_hardware_refusal,
 )
-from app.session import Session
+from app.runtime.session import Session
 
 
 class ErrorDetail(BaseModel):
@@ -72,7 +72,7 @@ def require_token(
     settings: SettingsDep,
 ) -> None:
     """Mutating calls need ``Authorization: Bearer <token>`` when the server has a token; an
-    address that offered too many wrong ones waits (``app.wrong_tokens``)."""
+    address that offered too many wrong ones waits (``app.access.wrong_tokens``)."""
     if settings.token is None:
         return
     if credentials is not None:

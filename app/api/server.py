@@ -2,7 +2,7 @@
 
 uvicorn's proxy headers are off: by default it believes ``X-Forwarded-For`` from a loopback
 client, so any local program (or a page through a local proxy) could give each wrong token a new
-address and never reach the wrong-token limit (``app.wrong_tokens``). Behind a reverse proxy
+address and never reach the wrong-token limit (``app.access.wrong_tokens``). Behind a reverse proxy
 every client is then the proxy's address: see docs/network.md."""
 
 from __future__ import annotations

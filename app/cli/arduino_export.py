@@ -11,8 +11,8 @@ import sys
 from pathlib import Path
 
 from app.cli import common
-from app.files import write_atomic
-from app.gait import GaitPlan
+from app.core.files import write_atomic
+from app.planning.gait import GaitPlan
 from app.servo.arduino_export import (
     MAX_STAND_HOLD_MS,
     SKETCH_NAME,

@@ -21,14 +21,14 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from pydantic import ValidationError
 
-from app import signals
-from app.default_gait import DefaultGaitError, robot_default_gait
-from app.files import write_atomic
-from app.gait import GaitParams, GaitPlan, plan
-from app.gait_library import GAITS
-from app.presets import PresetError, load_preset_from
-from app.robot import DEFAULT_ROBOT_DIR, Robot, RobotModelError, load_robot
-from app.robot_library import RobotLibraryError, resolve_robot
+from app.core import signals
+from app.core.files import write_atomic
+from app.model.robot import DEFAULT_ROBOT_DIR, Robot, RobotModelError, load_robot
+from app.model.robot_library import RobotLibraryError, resolve_robot
+from app.planning.default_gait import DefaultGaitError, robot_default_gait
+from app.planning.gait import GaitParams, GaitPlan, plan
+from app.planning.gait_library import GAITS
+from app.planning.presets import PresetError, load_preset_from
 
 if TYPE_CHECKING:
     from tqdm import tqdm
@@ -81,7 +81,7 @@ _sigterm_handled = False  # the command has handled the SIGTERM that came
 
 @contextlib.contextmanager
 def handle_signals() -> Iterator[None]:
-    """While inside, SIGTERM is an event (``app.signals``) that ``raise_if_interrupted`` turns
+    """While inside, SIGTERM is an event (``app.core.signals``) that ``raise_if_interrupted`` turns
     into ``Terminated``, and every Ctrl-C (a KeyboardInterrupt raised where the main thread is)
     is remembered for ``raise_if_interrupted``."""
     global _sigterm_handled

@@ -1,4 +1,5 @@
-"""``trotter drive``: steer the robot live from the terminal keyboard (``app.drive_session``).
+"""``trotter drive``: steer the robot live from the terminal keyboard
+(``app.runtime.drive_session``).
 
 The keys are read with prompt_toolkit (its VT100 parser turns arrow keys and control keys into
 key presses; nothing here parses escape sequences). A terminal sends no key releases, so each
@@ -22,10 +23,15 @@ import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from app import signals
 from app.cli import common
 from app.cli.servo import add_servo_output_arguments, pca9685_settings_from_args
-from app.drive_planner import MAX_FORWARD_MPS, MAX_LATERAL_MPS, MAX_YAW_RATE_RAD_S, DriveCommand
+from app.core import signals
+from app.planning.drive_planner import (
+    MAX_FORWARD_MPS,
+    MAX_LATERAL_MPS,
+    MAX_YAW_RATE_RAD_S,
+    DriveCommand,
+)
 
 if TYPE_CHECKING:
     from prompt_toolkit.input import Input
@@ -104,7 +110,7 @@ def _within(value: float, bound: float) -> float:
 
 
 def _status_line(drive_status: object) -> str:
-    from app.drive_session import DriveStatus
+    from app.runtime.drive_session import DriveStatus
 
     assert isinstance(drive_status, DriveStatus)
     c, m = drive_status.command, drive_status.commanded
@@ -126,7 +132,7 @@ async def _drive_loop(drive: object, keyboard: Keyboard, terminal: Input) -> str
     A SIGTERM raises ``common.Terminated`` at the next tick."""
     from prompt_toolkit.keys import Keys
 
-    from app.drive_session import DriveSession
+    from app.runtime.drive_session import DriveSession
 
     assert isinstance(drive, DriveSession)
     changed = asyncio.Event()
@@ -176,7 +182,7 @@ def run_drive(args: argparse.Namespace) -> int:
     robot = common.robot_from_args(args)
     params = common.gait_params_from_args(args)
 
-    from app.drive_session import DriveSession
+    from app.runtime.drive_session import DriveSession
     from app.servo.backends import BackendError
     from app.servo.calibration import CalibrationError, PlanRefusedError, load_servo_map
     from app.servo.controller import ServoController

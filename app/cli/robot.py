@@ -14,16 +14,16 @@ import math
 from pathlib import Path
 
 from app.cli.common import Command, Parser, UserError
-from app.default_gait import DefaultGaitError, default_gait_line, robot_default_gait
-from app.robot import JOINTS, LEGS, Robot, RobotModelError, load_robot
-from app.robot_library import RobotLibraryError, is_builtin, list_robots, resolve_robot
-from app.servo_library import (
+from app.model.robot import JOINTS, LEGS, Robot, RobotModelError, load_robot
+from app.model.robot_library import RobotLibraryError, is_builtin, list_robots, resolve_robot
+from app.model.servo_library import (
     DEFAULT_SERVO,
     ServoLibraryError,
     ServoModel,
     resolve_servo,
     servo_library,
 )
+from app.planning.default_gait import DefaultGaitError, default_gait_line, robot_default_gait
 
 FORWARD_CHOICES = ("+x", "-x", "+y", "-y")
 
@@ -99,7 +99,7 @@ def robot_summary(robot: Robot, folder: Path) -> list[str]:
 
 def mass_lines(robot: Robot, folder: Path) -> list[str]:
     """The robot's total mass (its URDF's links), and what an import estimated of it."""
-    from app.balance import robot_mass_model
+    from app.planning.balance import robot_mass_model
 
     total = robot_mass_model(robot).total_mass_kg
     line = f"  mass: {total:.3f} kg"
@@ -113,8 +113,8 @@ def mass_lines(robot: Robot, folder: Path) -> list[str]:
 
 
 def servo_check_lines(robot: Robot) -> list[str]:
-    """``app.servo_strength``'s check of the stand pose, or why there is none."""
-    from app.servo_strength import check_servo
+    """``app.servo.strength``'s check of the stand pose, or why there is none."""
+    from app.servo.strength import check_servo
 
     try:
         return check_servo(robot).lines()
@@ -329,8 +329,8 @@ def run_show(args: argparse.Namespace) -> int:
     except (RobotLibraryError, RobotModelError) as exc:
         raise UserError(str(exc)) from None
     if args.format == "json":
-        from app.robot_library import robot_model_dict
-        from app.servo_strength import check_servo
+        from app.model.robot_library import robot_model_dict
+        from app.servo.strength import check_servo
 
         data = robot_model_dict(robot, folder)
         try:

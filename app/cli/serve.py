@@ -25,10 +25,10 @@ from app.cli.common import (
 )
 
 if TYPE_CHECKING:
+    from app.access.settings import ApiSettings
     from app.api.server import ApiServer
-    from app.api.settings import ApiSettings
+    from app.runtime.session import Session
     from app.servo.controller import LinkChoice
-    from app.session import Session
     from app.ui.designer import Designer
 
 
@@ -184,9 +184,9 @@ def _serve(args: argparse.Namespace) -> int:
     raise_if_interrupted()
     # Only what serves the page, before it; the API (FastAPI) comes once it is announced, then
     # the robot's meshes (trimesh).
-    from app.api.settings import ApiSettings
-    from app.robot import RobotModelError
-    from app.session import Session
+    from app.access.settings import ApiSettings
+    from app.model.robot import RobotModelError
+    from app.runtime.session import Session
     from app.ui.designer import Designer
 
     session = Session(robot, params, realtime=args.realtime)
@@ -240,9 +240,9 @@ def _serve(args: argparse.Namespace) -> int:
 def _start_api(args: argparse.Namespace, session: Session, settings: ApiSettings) -> ApiServer:
     """The REST API, listening, and its line printed: it comes up before the designer builds
     its scene and panels (seconds of trimesh), not after them."""
+    from app.access.settings import is_loopback
     from app.api import create_app
     from app.api.server import ApiServer
-    from app.api.settings import is_loopback
 
     api = ApiServer(create_app(session, settings), args.host, args.api_port)
     try:

@@ -6,10 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from app import signals
 from app.cli import common
 from app.cli.arduino_export import add_arduino_export_arguments, run_arduino_export
-from app.gait import GaitPlan
+from app.core import signals
+from app.planning.gait import GaitPlan
 from app.servo.backends import Backend, BackendError, SerialBackend, SimBackend, list_ports
 from app.servo.calibration import (
     CalibrationError,

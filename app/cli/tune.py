@@ -1,8 +1,9 @@
 """``trotter tune``: search the gait that walks as planned, robust to model error (Optuna).
 
 The gait flags (or ``--preset``) give the start: the values of the parameters that are not
-free, and the first trial. Without them it is the robot's default gait (``app.default_gait``),
-and the search bounds scale to it. See docs/tuning.md and ``app.tuning``.
+free, and the first trial. Without them it is the robot's default gait
+(``app.planning.default_gait``), and the search bounds scale to it. See docs/tuning.md and
+``app.tuning``.
 """
 
 from __future__ import annotations
@@ -249,8 +250,8 @@ def _update(bar: tqdm, status: TuningStatus) -> None:
 
 
 def _write_best(args: argparse.Namespace, run: TuningRun, best: TrialRecord) -> str:
-    from app.files import write_atomic
-    from app.presets import PresetError, preset_text, save_preset
+    from app.core.files import write_atomic
+    from app.planning.presets import PresetError, preset_text, save_preset
     from app.tuning.preset import default_preset_name, preset_figures, preset_source
 
     assert best.params is not None

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from app.lazy_exports import lazy_exports
+from app.core.lazy_exports import lazy_exports
 
 _MODULE_OF = {
     "PhysicsProcessError": "job",

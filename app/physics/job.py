@@ -23,10 +23,10 @@ from multiprocessing.connection import Connection
 from multiprocessing.synchronize import Event
 from typing import TYPE_CHECKING
 
-from app.gait import GaitPlan
 from app.physics.mujoco_log import LOGGER as MUJOCO_LOGGER
 from app.physics.result import PhysicsResult
 from app.physics.settings import SimulationSettings
+from app.planning.gait import GaitPlan
 
 if TYPE_CHECKING:  # ForkServerContext does not exist on Windows
     from multiprocessing.context import ForkServerContext, SpawnContext

@@ -8,7 +8,7 @@ world a ground plane. Each foot is the collision sphere of its foot link nearest
 point foot) and a site at the foot point (a sphere foot's centre).
 The 12 leg joints keep the URDF's names (``Robot.joint_map``); each gets a position actuator,
 named by Trotter's joint name, modelled on the robot's hobby servo
-(``app.robot.ServoSpec``), a DC motor behind a proportional position loop:
+(``app.model.robot.ServoSpec``), a DC motor behind a proportional position loop:
 
     drive  = clip(kp · (target - angle), -stall, +stall)    the <position> actuator
     torque = drive - kv · speed                             kv as joint damping (back-EMF)
@@ -37,10 +37,10 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from app.model.robot import LEGS, Robot, RobotModelError, load_urdf
 from app.physics.metrics import quat_multiply
 from app.physics.mujoco_log import route_warnings
 from app.physics.settings import MassDistribution
-from app.robot import LEGS, Robot, RobotModelError, load_urdf
 
 if TYPE_CHECKING:
     import yourdfpy

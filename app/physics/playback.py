@@ -17,7 +17,7 @@ from typing import Literal
 
 import numpy as np
 
-from app.gait import GaitPlan
+from app.planning.gait import GaitPlan
 
 Interpolation = Literal["linear", "step"]
 INTERPOLATIONS: tuple[str, ...] = ("linear", "step")

@@ -8,10 +8,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from app.gait import GaitParams, GaitPlan
+from app.model.robot import JOINTS, LEGS, ServoSpec
 from app.physics.metrics import PhysicsMetrics, RunRecord, roll_pitch_yaw
 from app.physics.settings import SimulationSettings
-from app.robot import JOINTS, LEGS, ServoSpec
+from app.planning.gait import GaitParams, GaitPlan
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"{leg}_{joint}" for leg in LEGS for joint in JOINTS)
 

@@ -25,7 +25,6 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from app.gait import GaitParams, GaitPlan
 from app.physics.metrics import RunRecord, compute_metrics, quat_multiply, roll_pitch_yaw
 from app.physics.metrics import yaw_quaternion as _yaw_quaternion
 from app.physics.model import ContactSettings, QuadrupedModel, build_model
@@ -33,6 +32,7 @@ from app.physics.mujoco_log import route_warnings
 from app.physics.playback import commanded_angles
 from app.physics.result import PhysicsResult
 from app.physics.settings import SimulationSettings
+from app.planning.gait import GaitParams, GaitPlan
 
 ProgressCallback = Callable[[float], None]
 # Height above the ground the lowest foot starts at before settling (m).

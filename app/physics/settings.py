@@ -1,4 +1,4 @@
-"""Settings of one physics check run (SI units), validated like ``app.gait.GaitParams``.
+"""Settings of one physics check run (SI units), validated like ``app.planning.gait.GaitParams``.
 
 Besides how the run is played, the settings can perturb the world the plan runs in, so a gait
 can be checked against model error (the tuner, ``app.tuning``, runs each candidate in several
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from app.model.robot import ServoSpec
 from app.physics.playback import Interpolation
-from app.robot import ServoSpec
 
 
 @dataclass(frozen=True)

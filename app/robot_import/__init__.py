@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from app.lazy_exports import lazy_exports
+from app.core.lazy_exports import lazy_exports
 from app.robot_import.errors import (
     RobotBuildError,
     RobotFolderError,

@@ -20,7 +20,8 @@ from dataclasses import dataclass, fields, replace
 
 import trimesh
 
-from app.robot import JOINTS, LEGS
+from app.model.robot import JOINTS, LEGS
+from app.model.servo_library import DEFAULT_SERVO, ServoLibraryError, ServoModel, servo_model
 from app.robot_import.dimensions import DIMENSION_RANGES_M
 from app.robot_import.errors import RobotBuildError
 from app.robot_import.folder import ROBOT_FILE, RobotFolder, json_text
@@ -34,7 +35,6 @@ from app.robot_import.paper_layout import (
     stl_bytes,
 )
 from app.robot_import.servo_map import default_servo_maps
-from app.servo_library import DEFAULT_SERVO, ServoLibraryError, ServoModel, servo_model
 
 URDF_FILE = "robot.urdf"
 DEFAULT_LIMITS_RAD: dict[str, tuple[float, float]] = {

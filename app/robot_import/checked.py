@@ -1,10 +1,10 @@
 """Save a robot folder only once Trotter can plan for it.
 
-The folder is first written into a scratch library and loaded with ``app.robot.load_robot``;
+The folder is first written into a scratch library and loaded with ``app.model.robot.load_robot``;
 a robot the leg model refuses is refused here, in one line naming the joint, with nothing
 written into the user's library. The robot's default gait is derived there too
-(``app.default_gait``) and kept in its ``robot.json``; a robot with no feasible trot is still
-saved, without one (``app.default_gait.default_gait_line`` then says why).
+(``app.planning.default_gait``) and kept in its ``robot.json``; a robot with no feasible trot is
+still saved, without one (``app.planning.default_gait.default_gait_line`` then says why).
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from app.default_gait import DefaultGaitError, default_gait_fields, derive_default_gait
-from app.paths import user_robots_dir
-from app.robot import Robot, RobotModelError, load_robot
+from app.core.paths import user_robots_dir
+from app.model.robot import Robot, RobotModelError, load_robot
+from app.planning.default_gait import DefaultGaitError, default_gait_fields, derive_default_gait
 from app.robot_import.errors import RobotFolderError, RobotNameTakenError
 from app.robot_import.folder import ROBOT_FILE, RobotFolder, json_text
 from app.robot_import.names import check_robot_name

@@ -1,7 +1,7 @@
 """Find each leg's foot: the contact sphere at the end of its last link.
 
-Every imported foot is a sphere (``app.robot``: the foot point is its centre, and the plan puts
-its lowest point on the ground, straight below the centre, whatever the link's tilt). In order:
+Every imported foot is a sphere (``app.model.robot``: the foot point is its centre, and the plan
+puts its lowest point on the ground, straight below the centre, whatever the link's tilt). In order:
 1. ``foot_link_sphere``: a foot link (a fixed child of the last link, such as a toe or
    Unitree's ``FL_foot``) with a collision sphere: that sphere;
 2. ``foot_link_geometry`` / ``foot_link``: such a foot link without a sphere: the lowest point

@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from app.paths import user_robots_dir
+from app.core.paths import user_robots_dir
 from app.robot_import.errors import RobotFolderError, RobotNameTakenError
 from app.robot_import.names import check_robot_name
 
@@ -48,7 +48,7 @@ class RobotFolder:
 
 
 def builtin_names() -> set[str]:
-    from app.robot_library import builtin_robot_names  # the library imports this module
+    from app.model.robot_library import builtin_robot_names  # the library imports this module
 
     return builtin_robot_names()
 

@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
-from app.robot import JOINTS, LEGS
+from app.model.robot import JOINTS, LEGS
+from app.model.servo_library import DEFAULT_SERVO, ServoLibraryError, ServoModel, servo_model
 from app.robot_import.context import ImportContext
 from app.robot_import.errors import RobotImportError, one_line
 from app.robot_import.feet import find_foot
@@ -36,7 +37,6 @@ from app.robot_import.shape_edits import add_contact_spheres, place_meshes
 from app.robot_import.source import read_urdf_source
 from app.robot_import.urdf_edit import make_revolute, serialize, set_inertial, set_joint_limits
 from app.robot_import.urdf_tree import UrdfTree, parse_document, tree_from_document
-from app.servo_library import DEFAULT_SERVO, ServoLibraryError, ServoModel, servo_model
 
 REPORT_FILE = "import_report.json"
 

@@ -2,7 +2,7 @@
 
 Each leg: ``<LEG>_hip`` rolls about ±x at (±b, ±w, -h) from the body centre, ``<LEG>_shoulder``
 pitches about -y at L1 below it, ``<LEG>_knee`` about -y at L2 below that, and the fixed
-``<LEG>_foot_joint`` puts ``<LEG>_foot`` at L3 below the knee: the layout ``app.robot`` reads.
+``<LEG>_foot_joint`` puts ``<LEG>_foot`` at L3 below the knee: the layout ``app.model.robot`` reads.
 Every link frame sits on its joint axis and the meshes hang along -z from it, so the legs hang
 straight at zero angles and the foot's lowest point is the foot link's origin.
 

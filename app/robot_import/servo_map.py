@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from app.robot import JOINTS, LEGS
-from app.servo_library import ServoModel
+from app.model.robot import JOINTS, LEGS
+from app.model.servo_library import ServoModel
 
 SERVO_MAP_FILE = "servo_map.json"
 LX16A_SERVO_MAP_FILE = "servo_map_lx16a.json"

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.gait import GaitPlan
+from app.planning.gait import GaitPlan
 from app.servo.calibration import (
     JOINT_NAMES,
     PlanRefusedError,

@@ -24,10 +24,10 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from app.files import write_atomic
-from app.gait import GaitPlan
-from app.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, Robot
-from app.robot_library import user_files_dir
+from app.core.files import write_atomic
+from app.model.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, Robot
+from app.model.robot_library import user_files_dir
+from app.planning.gait import GaitPlan
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"{leg}_{joint}" for leg in LEGS for joint in JOINTS)
 SERVO_MAP_FILE = "servo_map.json"

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import re
 
-from app.gait import GaitPlan
+from app.planning.gait import GaitPlan
 from app.servo.calibration import JOINT_NAMES, PulseFrames
 
 C_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")

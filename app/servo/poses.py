@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.default_gait import DefaultGaitError, robot_default_gait
-from app.kinematics import inverse_kinematics
-from app.robot import Robot, default_robot
+from app.model.kinematics import inverse_kinematics
+from app.model.robot import Robot, default_robot
+from app.planning.default_gait import DefaultGaitError, robot_default_gait
 
 
 def zero_pose() -> np.ndarray:
@@ -26,8 +26,8 @@ def stand_pose(
     knee_sign: tuple[int, int, int, int] = (1, 1, 1, 1),
 ) -> np.ndarray:
     """(4, 3) joint angles (rad) with each foot below its stance anchor, the body at
-    ``body_height_m`` (default: the robot's default gait's, ``app.default_gait``; for a robot
-    without one its ``default_body_height_m``). ``ValueError`` if a leg cannot reach."""
+    ``body_height_m`` (default: the robot's default gait's, ``app.planning.default_gait``; for a
+    robot without one its ``default_body_height_m``). ``ValueError`` if a leg cannot reach."""
     robot = robot or default_robot()
     if body_height_m is not None:
         height = body_height_m

@@ -13,7 +13,7 @@ relax) go through one lock, so they never interleave mid-frame. A device error d
 error text, and closes the backend so that it can be opened again.
 
 Real-time priority (``realtime=True``; the CLI and the designer ask for it by default): on
-Linux the stream thread runs under SCHED_FIFO (``app.realtime``), which keeps its wake-ups on
+Linux the stream thread runs under SCHED_FIFO (``app.core.realtime``), which keeps its wake-ups on
 time when other programs load the CPUs; without the privilege it stays at normal priority
 (``StreamStatus.realtime`` says which). The thread sleeps between frames, so it never starves
 the machine; it still needs the GIL, so other busy Python threads in the process can delay it
@@ -33,7 +33,7 @@ from enum import Enum
 import numpy as np
 import serial
 
-from app.realtime import ask_for_realtime
+from app.core.realtime import ask_for_realtime
 from app.servo.backends import Backend
 from app.servo.calibration import JOINT_NAMES, PlanRefusedError, PulseFrames
 from app.servo.protocols import Protocol, ProtocolError

@@ -27,10 +27,10 @@ from typing import Literal
 
 from pydantic import ValidationError
 
-from app.gait import GaitParams, plan
+from app.model.robot import Robot
 from app.physics.run import simulate
 from app.physics.settings import SimulationSettings
-from app.robot import Robot
+from app.planning.gait import GaitParams, plan
 from app.tuning.score import (
     ScoreSettings,
     aggregate,

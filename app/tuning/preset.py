@@ -1,8 +1,8 @@
 """A tuned gait as a preset: the figures it is kept with and where it came from.
 
 ``trotter tune`` and the designer's Tune panel both save the best trial of a study through
-``app.presets`` with these two documents: ``figures`` (its score and worst-world figures, over
-how many worlds of how many cycles, and the targets it misses) and ``source`` (the tool, the
+``app.planning.presets`` with these two documents: ``figures`` (its score and worst-world figures,
+over how many worlds of how many cycles, and the targets it misses) and ``source`` (the tool, the
 study, its storage, the trial and its values, the targets and the robot).
 """
 
@@ -20,7 +20,8 @@ MAX_NAME_LENGTH = 64
 
 
 def default_preset_name(study: str) -> str:
-    """A valid preset name from a study name (``app.presets`` allows letters, digits, space,
+    """A valid preset name from a study name (``app.planning.presets`` allows letters, digits,
+    space,
     ``.``, ``_`` and ``-``, starting with a letter or digit, at most 64 characters)."""
     name = _NOT_IN_A_NAME.sub("-", study).strip(" .-_")[:MAX_NAME_LENGTH]
     return name if name and name[0].isalnum() else f"tuned {name}"[:MAX_NAME_LENGTH].rstrip()

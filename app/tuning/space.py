@@ -35,9 +35,9 @@ import annotated_types
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from app.default_gait import DefaultGaitError, robot_default_gait
-from app.gait import GaitParams
-from app.robot import Robot
+from app.model.robot import Robot
+from app.planning.default_gait import DefaultGaitError, robot_default_gait
+from app.planning.gait import GaitParams
 
 Kind = Literal["float", "int", "categorical"]
 KneeSigns = tuple[int, int, int, int]
@@ -198,8 +198,8 @@ def default_bounds(name: str, robot: Robot) -> tuple[float, float] | None:
     """The default search bounds of field ``name``, or None if it has none.
 
     They scale to the robot: the body and swing heights to its legs, and for a robot whose
-    default gait is its own (``app.default_gait``; not the paper's experiment) the period and
-    the heights round that default, so its first trial, the default, lies inside them."""
+    default gait is its own (``app.planning.default_gait``; not the paper's experiment) the period
+    and the heights round that default, so its first trial, the default, lies inside them."""
     tunable = tunables()[name]
     if robot.paper is not None:
         legs = robot.l2_m + robot.l3_m

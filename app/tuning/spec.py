@@ -14,10 +14,10 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from app.gait import GaitParams
+from app.model.robot import Robot
 from app.physics.playback import Interpolation
 from app.physics.settings import SimulationSettings
-from app.robot import Robot
+from app.planning.gait import GaitParams
 from app.tuning.score import ScoreSettings
 from app.tuning.space import (
     MAX_TARGET_LATERAL_SPEED_MPS,

@@ -7,8 +7,8 @@ gait (the values of the parameters that are not free), the free parameters and t
 the perturbed worlds, how each is simulated and how it is scored.
 
 Storage: by default one SQLite file in the per-user data folder (``tuning.db`` beside the
-presets, ``app.presets.data_dir``), so a run can be stopped and resumed; or any database URL
-SQLAlchemy knows, such as ``postgresql://user:password@host/db``, which several processes or
+presets, ``app.planning.presets.data_dir``), so a run can be stopped and resumed; or any database
+URL SQLAlchemy knows, such as ``postgresql://user:password@host/db``, which several processes or
 machines can share: each runs ``trotter tune --storage URL --study NAME`` and joins the study by
 name (``load_if_exists``), as Optuna documents for distributed optimisation. Trials record a
 heartbeat while they run; a process that dies leaves its running trials to be marked failed by
@@ -46,8 +46,8 @@ from optuna.distributions import (
 from optuna.trial import FrozenTrial, TrialState
 from pydantic import ValidationError
 
-from app.gait import GaitParams
-from app.paths import data_dir
+from app.core.paths import data_dir
+from app.planning.gait import GaitParams
 from app.tuning.score import target_misses
 from app.tuning.space import TuningError, short_name
 from app.tuning.spec import TuningSpec

@@ -13,7 +13,7 @@ In order:
    any site could connect to ws://127.0.0.1:8080 and press "Upload & play").
 4. ``UNLOCK_PATH``: the lock page's token, answered by ``token_gate``.
 5. A websocket handshake without the token or a session, on a designer with a token: 401
-   (429 once its address has offered too many wrong tokens, ``app.wrong_tokens``).
+   (429 once its address has offered too many wrong tokens, ``app.access.wrong_tokens``).
 6. The page itself (``/``) for a browser without the token: the lock page instead of viser's.
 7. Everything else is viser's (its client's static files), sent with headers that forbid
    framing the designer in another site's page, where a user could be tricked into clicking.
@@ -30,9 +30,9 @@ from websockets.http11 import Request, Response
 
 from app.access.framing import NO_FRAMING
 from app.access.hosts import HostPolicy
+from app.access.wrong_tokens import WrongTokens
 from app.ui.request_hook import RequestHandler, answer, http_response
 from app.ui.token_gate import LOCK_PAGE_PATHS, UNLOCK_PATH, TokenGate
-from app.wrong_tokens import WrongTokens
 
 STOP_PATH = "/trotter/stop"
 STOP_HEADER = "X-Trotter-Stop"

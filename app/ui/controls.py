@@ -12,10 +12,10 @@ from dataclasses import dataclass, replace
 
 import viser
 
-from app.default_gait import MARGIN, DefaultGaitError, body_height_at, robot_default_gait
-from app.gait import GaitParams
-from app.gait_library import GAIT_NAMES
-from app.robot import LEGS, Robot
+from app.model.robot import LEGS, Robot
+from app.planning.default_gait import MARGIN, DefaultGaitError, body_height_at, robot_default_gait
+from app.planning.gait import GaitParams
+from app.planning.gait_library import GAIT_NAMES
 
 PAPER = GaitParams()
 

@@ -27,12 +27,12 @@ import numpy as np
 import viser
 from pydantic import ValidationError
 
-from app.api.settings import ApiSettings
-from app.gait import GaitParams, GaitPlan, pose_at
-from app.presets import PresetError, list_presets, load_preset, save_preset
-from app.realtime import HOW_TO_GRANT, REALTIME_PRIORITY, ask_for_realtime
-from app.robot import LEGS, Robot
-from app.session import Session, SessionChange, start_gait
+from app.access.settings import ApiSettings
+from app.core.realtime import HOW_TO_GRANT, REALTIME_PRIORITY, ask_for_realtime
+from app.model.robot import LEGS, Robot
+from app.planning.gait import GaitParams, GaitPlan, pose_at
+from app.planning.presets import PresetError, list_presets, load_preset, save_preset
+from app.runtime.session import Session, SessionChange, start_gait
 from app.ui.access import DesignerAccess
 from app.ui.code_changes import CodeChanges
 from app.ui.controls import (
@@ -160,15 +160,15 @@ class Designer:
         # yourdfpy (seconds on a small machine), so it is imported now, not with this module.
         try:
             checkpoint()
-            from app.ui.drive_panel import DrivePanel
-            from app.ui.robot_panel import RobotPanel
+            from app.ui.panels.drive import DrivePanel
+            from app.ui.panels.servo_link import RobotPanel
 
             checkpoint()
-            from app.ui.physics_panel import PhysicsPanel  # trimesh, the longest import
+            from app.ui.panels.physics import PhysicsPanel  # trimesh, the longest import
 
             checkpoint()
-            from app.ui.robot_model_panel import RobotModelPanel
-            from app.ui.tune_panel import TunePanel
+            from app.ui.panels.robot_model import RobotModelPanel
+            from app.ui.panels.tune import TunePanel
         except BaseException:
             self.server.stop()
             raise

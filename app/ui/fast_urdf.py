@@ -18,7 +18,7 @@ import viser
 import viser.transforms as tf
 from viser.extras import ViserUrdf
 
-from app.robot import LEGS, Robot, RobotModelError
+from app.model.robot import LEGS, Robot, RobotModelError
 from app.ui.frame_poses import send_orientations
 
 
@@ -30,8 +30,9 @@ class FastViserUrdf(ViserUrdf):
     followed by a rotation about its axis, so each frame's quaternion is origin ⊗ axis-angle and
     its position never changes; only the actuated joints' quaternions are sent.
 
-    Planning reads only the URDF's joints (``app.urdf_joints``); this is where its links (meshes,
-    materials) are read, so a URDF yourdfpy cannot read is a one-line ``RobotModelError`` here.
+    Planning reads only the URDF's joints (``app.model.urdf_joints``); this is where its links
+    (meshes, materials) are read, so a URDF yourdfpy cannot read is a one-line ``RobotModelError``
+    here.
     """
 
     def __init__(self, target: viser.ViserServer, urdf_path: Path, **kwargs: Any) -> None:

@@ -12,8 +12,8 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from app.gait import GaitParams, pose_at
-from app.robot import JOINTS, LEGS, Robot
+from app.model.robot import JOINTS, LEGS, Robot
+from app.planning.gait import GaitParams, pose_at
 
 CHART_SAMPLES = 120
 _LEG_HEX = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd")

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
-from app.body_path import body_pose
-from app.gait import GaitParams, pose_at
-from app.robot import LEGS, Robot
+from app.model.robot import LEGS, Robot
+from app.planning.body_path import body_pose
+from app.planning.gait import GaitParams, pose_at
 from app.ui.frame_poses import send_orientations, send_positions
 
 LEG_COLORS = np.array(

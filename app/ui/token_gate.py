@@ -29,8 +29,8 @@ from pathlib import Path
 from websockets.asyncio.server import ServerConnection
 from websockets.http11 import Request, Response
 
+from app.access.wrong_tokens import WrongTokens
 from app.ui.request_hook import http_response
-from app.wrong_tokens import WrongTokens
 
 UNLOCK_PATH = "/trotter/unlock"
 LOCK_PAGE_PATHS = frozenset({"/", "/index.html"})
@@ -48,7 +48,7 @@ def _same_secret(given: str, expected: str) -> bool:
 class TokenGate:
     """Who may use the designer: everyone without a token, else holders of it or a session.
 
-    Wrong tokens count against the address that sent them (``app.wrong_tokens``); an address
+    Wrong tokens count against the address that sent them (``app.access.wrong_tokens``); an address
     over the limit has every token it offers refused unseen until its wait is over."""
 
     def __init__(self, token: str | None, wrong_tokens: WrongTokens | None = None) -> None:

@@ -215,7 +215,7 @@ def rest_markdown(document: dict[str, Any]) -> str:
 
 def openapi_document() -> dict[str, Any]:
     from app.api import ApiSettings, create_app
-    from app.session import Session
+    from app.runtime.session import Session
 
     return create_app(Session(), ApiSettings()).openapi()
 

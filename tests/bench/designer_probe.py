@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import numpy as np
 import websockets.asyncio.server
 
-from app.realtime import is_realtime
+from app.core.realtime import is_realtime
 from app.ui.designer import PLAYBACK_HZ
 from tests.bench.report import percentile_ms
 from tests.browser_helpers import slider_thumb, wait_until

@@ -29,12 +29,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-import app.gait as gait_module
-from app.gait import GaitParams, GaitPlan, plan
-from app.kinematics import inverse_kinematics
+import app.planning.gait as gait_module
+from app.model.kinematics import inverse_kinematics
+from app.model.robot import default_robot
 from app.physics import ContactSettings, SimulationSettings, build_model, simulate
 from app.physics.metrics import PhysicsMetrics
-from app.robot import default_robot
+from app.planning.gait import GaitParams, GaitPlan, plan
 
 RESULTS = Path(__file__).parent / "results" / "balance.json"
 CYCLES = 10

@@ -33,13 +33,13 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
-from app.gait import GaitParams, plan  # noqa: E402
-from app.kinematics import (  # noqa: E402
+from app.model.kinematics import (  # noqa: E402
     forward_kinematics,
     inverse_kinematics,
     leg_plane_height_m,
 )
-from app.robot import LEG_SIGN_Y, Robot, default_robot, load_robot  # noqa: E402
+from app.model.robot import LEG_SIGN_Y, Robot, default_robot, load_robot  # noqa: E402
+from app.planning.gait import GaitParams, plan  # noqa: E402
 from tests.urdf_factory import SYNTHETIC_ROBOTS, knee_bend_rad, write_robot  # noqa: E402
 
 IK_LEG_TARGETS = 1_000_000

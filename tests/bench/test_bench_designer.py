@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from app.session import Session
+from app.runtime.session import Session
 from app.ui.designer import PLAYBACK_HZ
 from tests.bench.designer_probe import (
     demote_to_normal_priority,

@@ -21,10 +21,10 @@ import time
 
 import numpy as np
 
-from app.drive_planner import DriveCommand
-from app.robot import default_robot
+from app.model.robot import default_robot
+from app.planning.drive_planner import DriveCommand
+from app.runtime.session import Session
 from app.servo.controller import ServoController
-from app.session import Session
 from tests.bench.report import percentile_ms, report
 from tests.servo_emulator import PtyEmulator
 

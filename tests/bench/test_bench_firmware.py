@@ -24,7 +24,7 @@ import time
 import numpy as np
 import pytest
 
-from app.gait import plan
+from app.planning.gait import plan
 from app.servo.arduino_export import export_sketch
 from app.servo.backends import SerialBackend
 from app.servo.calibration import default_servo_map, validate_plan

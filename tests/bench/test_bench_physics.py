@@ -19,10 +19,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from app.gait import GaitParams, plan
+from app.model.robot import default_robot
 from app.physics import SimulationSettings, build_model, commanded_angles, simulate
 from app.physics.run import _initial_pose
-from app.robot import default_robot
+from app.planning.gait import GaitParams, plan
 
 RESULTS = Path(__file__).parent / "results"
 TARGET_REAL_TIME_FACTOR = 20.0

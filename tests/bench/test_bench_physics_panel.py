@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from app.session import Session
+from app.runtime.session import Session
 from app.ui.scene import loop_cycles
 from tests.bench.designer_probe import interval_stats, slider_latency
 from tests.bench.report import percentile_ms, report

@@ -48,7 +48,7 @@ from pathlib import Path
 
 import pytest
 
-from app.robot import DEFAULT_ROBOT_DIR
+from app.model.robot import DEFAULT_ROBOT_DIR
 from tests.bench.report import RESULTS_DIR
 from tests.viser_client import SceneWatcher, visual_count
 

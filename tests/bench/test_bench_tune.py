@@ -15,8 +15,8 @@ from pathlib import Path
 
 import optuna
 
-from app.gait import GaitParams
-from app.robot import default_robot
+from app.model.robot import default_robot
+from app.planning.gait import GaitParams
 from app.tuning.spec import make_spec
 from app.tuning.tuner import TuningRun
 

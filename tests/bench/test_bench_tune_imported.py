@@ -21,11 +21,11 @@ from pathlib import Path
 
 import mujoco
 
-from app.default_gait import robot_default_gait
-from app.gait import GaitParams
-from app.paths import user_robots_dir
-from app.presets import load_preset_file
-from app.robot import Robot, load_robot
+from app.core.paths import user_robots_dir
+from app.model.robot import Robot, load_robot
+from app.planning.default_gait import robot_default_gait
+from app.planning.gait import GaitParams
+from app.planning.presets import load_preset_file
 from app.tuning.evaluate import Candidate, Evaluation, evaluate_gait
 from app.tuning.spec import TuningSpec, make_spec
 from tests.test_cli import run_main

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import mujoco
 
-from app.gait import GaitParams
-from app.presets import preset_text
-from app.robot import default_robot
+from app.model.robot import default_robot
+from app.planning.gait import GaitParams
+from app.planning.presets import preset_text
 from app.tuning.evaluate import Candidate, Evaluation, evaluate_gait
 from app.tuning.score import FIGURES, TARGETS, target_misses
 from app.tuning.spec import TuningSpec, make_spec

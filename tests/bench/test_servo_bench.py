@@ -31,7 +31,7 @@ import time
 import numpy as np
 import pytest
 
-from app.gait import plan
+from app.planning.gait import plan
 from app.servo.backends import SerialBackend
 from app.servo.calibration import (
     PulseFrames,

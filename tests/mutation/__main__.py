@@ -47,7 +47,7 @@ SETS: dict[str, tuple[Scope, ...]] = {
     # The problem finder: what turns a solved plan into located, one-line problems.
     "gait": (
         Scope(
-            "app.gait",
+            "app.planning.gait",
             ("_find_problems", "_located", "_distinct_decimals", "support_gaps"),
         ),
     ),

@@ -1,0 +1,2 @@
+"""The foundation every layer may use: the data folder, atomic files, real-time
+timers, signals as events, lazy package exports. It imports nothing else of Trotter's."""

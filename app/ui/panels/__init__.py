@@ -1,0 +1,1 @@
+"""The designer's panels, one module per folder."""
