@@ -206,7 +206,7 @@ def test_serial_port_rule(port, allowed, with_flag):
 # --- the API, through the test client ---------------------------------------------------------
 
 BASE = "http://127.0.0.1:8000"
-READS = ("/api/gait", "/api/calibration", "/api/plan", "/api/robot", "/api/robots", "/")
+READS = ("/api/gait", "/api/calibration", "/api/plan", "/api/servo-link", "/api/robots", "/")
 
 
 @pytest.fixture
@@ -500,19 +500,19 @@ def test_the_api_opens_no_network_port_without_the_flag(tmp_path):
             "rfc2217://evil.example:2217",
             "spy://socket://10.0.0.7:1",
         ):
-            reply = client.post("/api/robot/connect", json={"backend": "ssc32", "port": port})
+            reply = client.post("/api/servo-link/connect", json={"backend": "ssc32", "port": port})
             assert reply.status_code == 403, reply.text
             detail = reply.json()["detail"]
             assert "--allow-network-ports" in detail and "\n" not in detail
             assert session.servo.connection().kind == "sim"
         for port in ("http://evil.example/", "spy:///dev/null?file=/tmp/x"):
-            reply = client.post("/api/robot/connect", json={"backend": "ssc32", "port": port})
+            reply = client.post("/api/servo-link/connect", json={"backend": "ssc32", "port": port})
             assert reply.status_code == 422, reply.text
         with listener() as (tcp_port, _received):
             loop = {"backend": "ssc32", "port": f"socket://127.0.0.1:{tcp_port}"}
-            reply = client.post("/api/robot/connect", json=loop)
+            reply = client.post("/api/servo-link/connect", json=loop)
             assert reply.status_code == 200 and reply.json()["connected"] is True, reply.text
-            client.post("/api/robot/connect", json={})
+            client.post("/api/servo-link/connect", json={})
     finally:
         session.servo.disconnect()
 
@@ -526,11 +526,11 @@ def test_the_flag_lets_the_api_open_a_port_on_another_host(tmp_path):
         with listener() as (tcp_port, _received):
             body = {"backend": "ssc32", "port": f"socket://0.0.0.0:{tcp_port}"}
             plain = TestClient(create_app(session, ApiSettings()), BASE)
-            assert plain.post("/api/robot/connect", json=body).status_code == 403
+            assert plain.post("/api/servo-link/connect", json=body).status_code == 403
             flagged = TestClient(create_app(session, ApiSettings(allow_network_ports=True)), BASE)
-            reply = flagged.post("/api/robot/connect", json=body)
+            reply = flagged.post("/api/servo-link/connect", json=body)
             assert reply.status_code == 200 and reply.json()["connected"] is True, reply.text
-            flagged.post("/api/robot/connect", json={})
+            flagged.post("/api/servo-link/connect", json={})
     finally:
         session.servo.disconnect()
 

@@ -39,7 +39,7 @@ def test_put_applies_and_saves_the_map(client: TestClient, session: Session):
     assert load_servo_map(saved_path(session)) == in_use
     assert client.get("/api/calibration").json() == document
     # The virtual controller reads pulses through the new map: the swapped channels land right.
-    assert client.post("/api/robot/upload", json={"cycles": 1}).status_code == 200
+    assert client.post("/api/servo-link/upload", json={"cycles": 1}).status_code == 200
     session.servo.wait(5)
     pose = session.servo.sim_pose()
     expected = session.plan.joint_angles_rad[-1]
@@ -109,12 +109,12 @@ def test_put_while_streaming_is_409_and_changes_nothing(client, session):
     saved = saved_path(session).read_bytes()
     document = client.get("/api/calibration").json()
     document["joints"]["LF_hip"]["neutral_us"] = 1510.0
-    assert client.post("/api/robot/upload", json={"cycles": None}).status_code == 200
+    assert client.post("/api/servo-link/upload", json={"cycles": None}).status_code == 200
     reply = client.put("/api/calibration", json=document)
     assert reply.status_code == 409 and "stop first" in reply.json()["detail"]
     assert saved_path(session).read_bytes() == saved
     assert session.servo.servo_map.joints["LF_hip"].neutral_us == 1500.0
-    client.post("/api/robot/stop")
+    client.post("/api/servo-link/stop")
     assert client.put("/api/calibration", json=document).status_code == 200
 
 

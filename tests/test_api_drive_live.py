@@ -40,14 +40,14 @@ def test_put_start_and_stop_drive_the_sim(client, session):
     assert status["commanded"]["forward_mps"] > 0
     assert status["body_pose"]["x_m"] > 0 and status["keyframe_interval_s"] == 0.05
     # An upload is refused while driving, and driving while an upload streams.
-    assert client.post("/api/robot/upload", json={"cycles": 1}).status_code == 409
+    assert client.post("/api/servo-link/upload", json={"cycles": 1}).status_code == 409
     stopping = client.post("/api/drive/stop").json()
     assert stopping["stopping"] is True
     final = session.servo.wait(10)
     assert final.state is StreamState.DONE
     status = client.get("/api/drive").json()
     assert status["active"] is False and status["standing"] is True
-    assert client.post("/api/robot/upload", json={"cycles": None}).status_code == 200
+    assert client.post("/api/servo-link/upload", json={"cycles": None}).status_code == 200
     refused = client.post("/api/drive/start")
     assert refused.status_code == 409 and "stop first" in refused.json()["detail"]
     session.stop()

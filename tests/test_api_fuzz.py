@@ -101,7 +101,7 @@ PATHS = st.sampled_from(
         "/api/gait",
         "/api/plan",
         "/api/plan.csv",
-        "/api/robot",
+        "/api/servo-link",
         "/api/ports",
         "/api/calibration",
         "/api/export/c-header",
@@ -109,7 +109,7 @@ PATHS = st.sampled_from(
         "/static/index.html",
         "/static/",
         "/api/",
-        "/api/robot/upload",
+        "/api/servo-link/upload",
     ]
 )
 RANDOM_PATHS = PATHS | st.builds(lambda a, b: a + quote(b), PATHS, st.text(max_size=12))
@@ -204,21 +204,21 @@ class ApiMachine(RuleBasedStateMachine):
 
     @rule(body=CONNECT_BODIES)
     def connect(self, body):
-        self.send("POST", "/api/robot/connect", body)
+        self.send("POST", "/api/servo-link/connect", body)
 
     @rule(body=UPLOAD_BODIES)
     def upload(self, body):
-        self.send("POST", "/api/robot/upload", body)
+        self.send("POST", "/api/servo-link/upload", body)
 
     @rule(body=STOP_BODIES | st.none())
     def stop(self, body):
-        reply = self.send("POST", "/api/robot/stop", body)
+        reply = self.send("POST", "/api/servo-link/stop", body)
         if reply.status_code == 200:
             assert reply.json()["streaming"] is False
 
     @rule()
     def relax(self):
-        self.send("POST", "/api/robot/relax")
+        self.send("POST", "/api/servo-link/relax")
 
     @rule(data=st.data())
     def put_calibration(self, data):
@@ -260,7 +260,7 @@ class ApiMachine(RuleBasedStateMachine):
 
     @rule()
     def status(self):
-        robot = self.send("GET", "/api/robot").json()
+        robot = self.send("GET", "/api/servo-link").json()
         assert robot["backend"] == self.session.servo.connection().kind
 
     def teardown(self) -> None:
@@ -294,8 +294,8 @@ def guarded(tmp_path_factory) -> tuple[Session, TestClient]:
         [
             ("PUT", "/api/gait"),
             ("PATCH", "/api/gait"),
-            ("POST", "/api/robot/connect"),
-            ("POST", "/api/robot/upload"),
+            ("POST", "/api/servo-link/connect"),
+            ("POST", "/api/servo-link/upload"),
             ("PUT", "/api/calibration"),
         ]
     ),

@@ -32,9 +32,11 @@ def remote(tmp_path):
 @ANYONE
 def test_stop_ends_a_stream_without_the_token(remote, headers):
     session, client = remote
-    assert client.post("/api/robot/upload", json={"cycles": None}, headers=bearer(TOKEN)).is_success
+    assert client.post(
+        "/api/servo-link/upload", json={"cycles": None}, headers=bearer(TOKEN)
+    ).is_success
     wait_until(lambda: session.servo.status().stream.frames_sent > 0, what="streaming")
-    reply = client.post("/api/robot/stop", json={"relax": False}, headers=headers)
+    reply = client.post("/api/servo-link/stop", json={"relax": False}, headers=headers)
     assert reply.status_code == 200, reply.text
     assert reply.json()["state"] == "stopped"
     assert session.servo.status().stream.state is StreamState.STOPPED
@@ -45,7 +47,7 @@ def test_relax_needs_no_token(remote, headers):
     session, client = remote
     with PtyEmulator("ssc32", range(12)) as emulator:
         session.servo.connect("ssc32", emulator.path)  # as a loopback user would have
-        assert client.post("/api/robot/relax", headers=headers).status_code == 200
+        assert client.post("/api/servo-link/relax", headers=headers).status_code == 200
         assert emulator.wait_for(lambda emu: len(emu.relaxes) == 1)
 
 
@@ -53,7 +55,7 @@ def test_the_open_stop_moves_nothing(remote):
     """What the open routes let through cannot start a stream or change the gait."""
     session, client = remote
     before = (session.params, session.version)
-    for path in ("/api/robot/stop", "/api/robot/relax"):
+    for path in ("/api/servo-link/stop", "/api/servo-link/relax"):
         client.post(path, json={"relax": True} if path.endswith("stop") else None)
     assert (session.params, session.version) == before
     assert session.servo.sim_pose().frames == 0
@@ -64,8 +66,8 @@ def test_the_open_stop_moves_nothing(remote):
     [
         ("put", "/api/gait", GaitParams(stride_m=0.06).model_dump(mode="json")),
         ("patch", "/api/gait", {"stride_m": 0.06}),
-        ("post", "/api/robot/upload", {"cycles": 1}),
-        ("post", "/api/robot/connect", {"backend": "sim"}),
+        ("post", "/api/servo-link/upload", {"cycles": 1}),
+        ("post", "/api/servo-link/connect", {"backend": "sim"}),
     ],
 )
 def test_a_foreign_origin_is_refused_with_a_valid_token(remote, method, path, body):
@@ -83,3 +85,39 @@ def test_a_foreign_origin_is_refused_with_a_valid_token(remote, method, path, bo
     assert reply.status_code == 200, reply.text
     if path == "/api/gait":
         assert session.params == GaitParams(stride_m=0.06)
+
+
+@pytest.mark.parametrize("route", ["connect", "upload"])
+def test_the_first_servo_link_names_keep_the_token_rule(remote, route):
+    session, client = remote
+    body = {"backend": "sim"} if route == "connect" else {"cycles": 1}
+    for headers in ({}, bearer("wrong"), {**FOREIGN, **bearer(TOKEN)}):
+        reply = client.post(f"/api/robot/{route}", json=body, headers=headers)
+        assert reply.status_code in (401, 403), reply.text
+    assert session.servo.status().stream.frames_sent == 0
+    reply = client.post(f"/api/robot/{route}", json=body, headers=bearer(TOKEN))
+    assert reply.status_code == 200, reply.text
+
+
+@ANYONE
+def test_the_first_stop_name_still_stops_without_the_token(remote, headers):
+    session, client = remote
+    assert client.post(
+        "/api/servo-link/upload", json={"cycles": None}, headers=bearer(TOKEN)
+    ).is_success
+    wait_until(lambda: session.servo.status().stream.frames_sent > 0, what="streaming")
+    reply = client.post("/api/robot/stop", json={"relax": False}, headers=headers)
+    assert reply.status_code == 200, reply.text
+    assert session.servo.status().stream.state is StreamState.STOPPED
+    assert client.get("/api/robot").json() == client.get("/api/servo-link").json()
+
+
+def test_the_first_names_are_aliases_out_of_the_schema(remote):
+    _, client = remote
+    paths = client.get("/openapi.json").json()["paths"]
+    assert {"/api/servo-link", "/api/servo-link/stop", "/api/servo-link/relax"} <= set(paths)
+    assert not [
+        path
+        for path in paths
+        if path == "/api/robot" or (path.startswith("/api/robot/") and path != "/api/robot/model")
+    ]

@@ -29,8 +29,8 @@ SLOW = {"stride_m": 0.06, "period_s": 4.0, "keyframes": 2}  # 2 s between keyfra
 MUTATING_ROUTES = [
     ("put", "/api/gait", GaitParams(duty=0.6).model_dump(mode="json")),
     ("patch", "/api/gait", {"duty": 0.6}),
-    ("post", "/api/robot/connect", {"backend": "sim"}),
-    ("post", "/api/robot/upload", {"cycles": 1}),
+    ("post", "/api/servo-link/connect", {"backend": "sim"}),
+    ("post", "/api/servo-link/upload", {"cycles": 1}),
     ("put", "/api/calibration", "current map"),
     ("put", "/api/robot/model", {"name": "little_quadruped"}),
     ("post", "/api/robots/import", "built-in URDF"),
@@ -39,8 +39,8 @@ MUTATING_ROUTES = [
 ]
 # Open to everyone (tests/test_api_remote_guards.py): they cannot start a servo moving.
 EMERGENCY_ROUTES = [
-    ("post", "/api/robot/stop"),
-    ("post", "/api/robot/relax"),
+    ("post", "/api/servo-link/stop"),
+    ("post", "/api/servo-link/relax"),
     ("post", "/api/drive/stop"),
 ]
 # Token-guarded too, tested in tests/test_api_tune.py (a real tuning needs its own setup).
@@ -48,7 +48,7 @@ TUNE_ROUTES = [("post", "/api/tune/start"), ("post", "/api/tune/stop"), ("post",
 
 
 def test_status_of_the_default_sim_link(client: TestClient):
-    status = client.get("/api/robot").json()
+    status = client.get("/api/servo-link").json()
     assert status["backend"] == "sim" and status["connected"] is True
     assert status["streaming"] is False and status["state"] == "idle"
     assert status["frames_sent"] == 0 and status["last_error"] is None
@@ -57,12 +57,12 @@ def test_status_of_the_default_sim_link(client: TestClient):
 
 def test_upload_plays_the_current_plan_on_the_sim(client: TestClient, session: Session):
     client.patch("/api/gait", json=FAST)
-    reply = client.post("/api/robot/upload", json={"cycles": 2})
+    reply = client.post("/api/servo-link/upload", json={"cycles": 2})
     assert reply.status_code == 200, reply.text
     assert reply.json()["frames_total"] == 20
     final = session.servo.wait(10)
     assert final.state is StreamState.DONE and final.frames_sent == 20
-    status = client.get("/api/robot").json()
+    status = client.get("/api/servo-link").json()
     assert status["state"] == "done" and status["frames_sent"] == 20
     assert status["current_frame"] == 9
     # The virtual controller decoded the plan's last keyframe.
@@ -82,24 +82,24 @@ def test_stop_returns_before_the_next_keyframe(session: Session):
     def poll() -> None:
         with httpx.Client(base_url=server.url, timeout=5) as http:
             while not polling.is_set():
-                polls.append(http.get("/api/robot").status_code)
+                polls.append(http.get("/api/servo-link").status_code)
 
     poller = threading.Thread(target=poll)
     try:
         with httpx.Client(base_url=server.url, timeout=5) as http:
-            started = http.post("/api/robot/upload", json={"cycles": None}).json()
+            started = http.post("/api/servo-link/upload", json={"cycles": None}).json()
             assert started["streaming"] is True and started["frames_total"] is None
             poller.start()
             wait_until(lambda: session.servo.status().stream.frames_sent == 1, what="frame 0")
             wait_until(lambda: len(polls) > 2, what="the other client polling")
-            stopped = http.post("/api/robot/stop", json={}).json()
+            stopped = http.post("/api/servo-link/stop", json={}).json()
             # One keyframe sent, the second was due 2 s after it: the stop did not wait for it.
             assert stopped["state"] == "stopped" and stopped["frames_sent"] == 1
             assert stopped["streaming"] is False
             assert stopped["stream"]["stop_latency_s"] < 2.0
-            again = http.post("/api/robot/upload", json={"cycles": 1})
+            again = http.post("/api/servo-link/upload", json={"cycles": 1})
             assert again.status_code == 200  # the link is free again at once
-            http.post("/api/robot/stop")
+            http.post("/api/servo-link/stop")
     finally:
         polling.set()
         if poller.is_alive():
@@ -119,15 +119,15 @@ def test_stop_and_status_answer_while_a_connect_waits(tmp_path, session: Session
 
         def connect() -> None:
             with httpx.Client(base_url=server.url, timeout=10) as http:
-                replies["connect"] = http.post("/api/robot/connect", json=body).status_code
+                replies["connect"] = http.post("/api/servo-link/connect", json=body).status_code
 
         connecting = threading.Thread(target=connect)
         try:
             connecting.start()
             wait_until(lambda: session.servo.connecting is not None, what="the connect to begin")
             with httpx.Client(base_url=server.url, timeout=10) as http:
-                assert http.get("/api/robot").status_code == 200
-                assert http.post("/api/robot/stop").status_code == 200
+                assert http.get("/api/servo-link").status_code == 200
+                assert http.post("/api/servo-link/stop").status_code == 200
                 assert connecting.is_alive(), "the connect should still be waiting"
             connecting.join(10)
             assert replies["connect"] == 200
@@ -142,27 +142,28 @@ def test_upload_through_a_serial_controller_on_a_pty(client: TestClient, session
     client.patch("/api/gait", json=FAST)
     with PtyEmulator("ssc32", range(12)) as emulator:
         reply = client.post(
-            "/api/robot/connect", json={"backend": "ssc32", "port": emulator.path, "baud": 115200}
+            "/api/servo-link/connect",
+            json={"backend": "ssc32", "port": emulator.path, "baud": 115200},
         )
         assert reply.status_code == 200, reply.text
         status = reply.json()
         assert status["backend"] == "ssc32" and status["port"] == emulator.path
         assert status["baud"] == 115200 and status["connected"] is True
-        assert client.post("/api/robot/upload", json={"cycles": 1}).status_code == 200
+        assert client.post("/api/servo-link/upload", json={"cycles": 1}).status_code == 200
         assert session.servo.wait(10).state is StreamState.DONE
         assert emulator.wait_frames(10)
         expected = validate_plan(session.plan, session.servo.servo_map).pulses_us
         received = np.array([[f.pulses_us[c] for c in range(12)] for f in emulator.frames])
         assert np.abs(received - expected).max() <= 0.5  # SSC-32 carries whole µs
-        assert client.post("/api/robot/relax").status_code == 200
+        assert client.post("/api/servo-link/relax").status_code == 200
         assert emulator.wait_for(lambda emu: len(emu.relaxes) == 1)
-        assert client.post("/api/robot/connect", json={}).json()["backend"] == "sim"
+        assert client.post("/api/servo-link/connect", json={}).json()["backend"] == "sim"
 
 
 def test_errors_are_one_line_4xx(client: TestClient, session: Session):
     # Infeasible current plan: 409 naming the frame and joint; nothing is sent.
     client.patch("/api/gait", json={"swing_height_m": 0.08})
-    refused = client.post("/api/robot/upload", json={"cycles": 1})
+    refused = client.post("/api/servo-link/upload", json={"cycles": 1})
     assert refused.status_code == 409
     body = refused.json()
     assert body["detail"].startswith("refused before sending: infeasible plan: frame ")
@@ -174,45 +175,55 @@ def test_errors_are_one_line_4xx(client: TestClient, session: Session):
     client.patch("/api/gait", json={"swing_height_m": 0.03})
 
     # Busy: a second upload or a connect while streaming.
-    assert client.post("/api/robot/upload", json={"cycles": None}).status_code == 200
-    busy = client.post("/api/robot/upload", json={"cycles": 1})
+    assert client.post("/api/servo-link/upload", json={"cycles": None}).status_code == 200
+    busy = client.post("/api/servo-link/upload", json={"cycles": 1})
     assert busy.status_code == 409 and "stop first" in busy.json()["detail"]
-    assert client.post("/api/robot/connect", json={}).status_code == 409
-    assert client.post("/api/robot/stop", json={"relax": True}).json()["state"] == "stopped"
+    assert client.post("/api/servo-link/connect", json={}).status_code == 409
+    assert client.post("/api/servo-link/stop", json={"relax": True}).json()["state"] == "stopped"
 
     # A port that cannot be opened: 502, and the sim link is kept (tests/test_connect_failure.py).
-    gone = client.post("/api/robot/connect", json={"backend": "maestro", "port": "/nonexistent"})
+    gone = client.post(
+        "/api/servo-link/connect", json={"backend": "maestro", "port": "/nonexistent"}
+    )
     assert gone.status_code == 502 and "cannot open" in gone.json()["detail"]
     assert "\n" not in gone.json()["detail"]
-    assert client.post("/api/robot/relax").status_code == 200
-    client.post("/api/robot/stop")
+    assert client.post("/api/servo-link/relax").status_code == 200
+    client.post("/api/servo-link/stop")
     session.servo.disconnect()
-    not_connected = client.post("/api/robot/upload", json={"cycles": 1})
+    not_connected = client.post("/api/servo-link/upload", json={"cycles": 1})
     assert not_connected.status_code == 409 and not_connected.json()["detail"] == "not connected"
-    assert client.post("/api/robot/relax").status_code == 409
-    assert client.get("/api/robot").json()["connected"] is False
-    assert client.post("/api/robot/connect").json()["connected"] is True
+    assert client.post("/api/servo-link/relax").status_code == 409
+    assert client.get("/api/servo-link").json()["connected"] is False
+    assert client.post("/api/servo-link/connect").json()["connected"] is True
 
 
 @pytest.mark.parametrize(
     ("path", "body", "field"),
     [
-        ("/api/robot/connect", {"backend": "arduino"}, "backend"),
-        ("/api/robot/connect", {"backend": "ssc32"}, "port"),
-        ("/api/robot/connect", {"backend": "ssc32", "port": ""}, "port"),
-        ("/api/robot/connect", {"backend": "ssc32", "port": "spy:///dev/ttyUSB0?file=x"}, "port"),
-        ("/api/robot/connect", {"backend": "ssc32", "port": "a\nb"}, "port"),
-        ("/api/robot/connect", {"baud": 115201}, "baud"),
-        ("/api/robot/connect", {"wait_after_open_s": MAX_WAIT_AFTER_OPEN_S + 0.1}, "wait_after"),
-        ("/api/robot/connect", {"wait_after_open_s": -1}, "wait_after_open_s"),
-        ("/api/robot/connect", {"speed": 3}, "speed"),
-        ("/api/robot/upload", {"cycles": 0}, "cycles"),
-        ("/api/robot/upload", {"cycles": MAX_CYCLES + 1}, "cycles"),
-        ("/api/robot/upload", {"cycles": 1.5}, "cycles"),
-        ("/api/robot/upload", {"cycles": "2"}, "cycles"),
-        ("/api/robot/upload", {"cycles": True}, "cycles"),
-        ("/api/robot/stop", {"relax": "yes"}, "relax"),
-        ("/api/robot/stop", [1], "body"),
+        ("/api/servo-link/connect", {"backend": "arduino"}, "backend"),
+        ("/api/servo-link/connect", {"backend": "ssc32"}, "port"),
+        ("/api/servo-link/connect", {"backend": "ssc32", "port": ""}, "port"),
+        (
+            "/api/servo-link/connect",
+            {"backend": "ssc32", "port": "spy:///dev/ttyUSB0?file=x"},
+            "port",
+        ),
+        ("/api/servo-link/connect", {"backend": "ssc32", "port": "a\nb"}, "port"),
+        ("/api/servo-link/connect", {"baud": 115201}, "baud"),
+        (
+            "/api/servo-link/connect",
+            {"wait_after_open_s": MAX_WAIT_AFTER_OPEN_S + 0.1},
+            "wait_after",
+        ),
+        ("/api/servo-link/connect", {"wait_after_open_s": -1}, "wait_after_open_s"),
+        ("/api/servo-link/connect", {"speed": 3}, "speed"),
+        ("/api/servo-link/upload", {"cycles": 0}, "cycles"),
+        ("/api/servo-link/upload", {"cycles": MAX_CYCLES + 1}, "cycles"),
+        ("/api/servo-link/upload", {"cycles": 1.5}, "cycles"),
+        ("/api/servo-link/upload", {"cycles": "2"}, "cycles"),
+        ("/api/servo-link/upload", {"cycles": True}, "cycles"),
+        ("/api/servo-link/stop", {"relax": "yes"}, "relax"),
+        ("/api/servo-link/stop", [1], "body"),
     ],
 )
 def test_bad_bodies_get_422_naming_the_field(client, session, path, body, field):
@@ -231,7 +242,7 @@ def test_keyframes_too_close_for_a_stream_are_refused(client: TestClient, sessio
     client.patch("/api/gait", json={"stride_m": 0.0, "swing_height_m": 0.0, "period_s": 0.01,
                                   "keyframes": 100})  # fmt: skip
     assert session.plan.feasible  # standing still is feasible, but 0.1 ms apart is no stream
-    reply = client.post("/api/robot/upload", json={"cycles": 1})
+    reply = client.post("/api/servo-link/upload", json={"cycles": 1})
     assert reply.status_code == 409 and "minimum" in reply.json()["detail"]
     assert session.servo.status().stream.frames_sent == 0
 
@@ -240,7 +251,7 @@ def test_a_pulse_outside_the_calibration_is_refused_naming_the_joint(client, ses
     servo_map = client.get("/api/calibration").json()
     servo_map["joints"]["RH_knee"].update(min_us=1400.0, max_us=1600.0)
     assert client.put("/api/calibration", json=servo_map).status_code == 200
-    refused = client.post("/api/robot/upload", json={"cycles": 1})
+    refused = client.post("/api/servo-link/upload", json={"cycles": 1})
     assert refused.status_code == 409
     assert refused.json()["joint"] == "RH_knee" and "calibrated" in refused.json()["detail"]
     assert refused.json()["leg"] == "RH"
@@ -253,7 +264,7 @@ def test_a_refused_leg_without_one_joint_is_named_by_leg(client, session):
     client.patch("/api/gait", json={"body_height_m": 0.2})  # the legs cannot reach the ground
     first = session.plan.problems[0]
     assert first.kind == "out_of_reach" and first.joint is None
-    refused = client.post("/api/robot/upload", json={"cycles": 1})
+    refused = client.post("/api/servo-link/upload", json={"cycles": 1})
     assert refused.status_code == 409
     assert (refused.json()["leg"], refused.json()["joint"]) == (first.leg, None)
     assert f"leg {first.leg}" in refused.json()["detail"]
@@ -277,18 +288,18 @@ def test_remote_server_refuses_real_hardware_without_the_flag(tmp_path):
     settings = ApiSettings.for_host("0.0.0.0")
     client = TestClient(create_app(session, settings))
     auth = bearer(settings.token)
-    assert client.get("/api/robot").json()["hardware_allowed"] is False
+    assert client.get("/api/servo-link").json()["hardware_allowed"] is False
     with PtyEmulator("ssc32", range(12)) as emulator:
         body = {"backend": "ssc32", "port": emulator.path}
-        refused = client.post("/api/robot/connect", json=body, headers=auth)
+        refused = client.post("/api/servo-link/connect", json=body, headers=auth)
         assert refused.status_code == 403
         assert "--allow-remote-hardware" in refused.json()["detail"]
         assert session.servo.connection().kind == "sim"  # untouched
-        assert client.post("/api/robot/connect", json={}, headers=auth).status_code == 200
+        assert client.post("/api/servo-link/connect", json={}, headers=auth).status_code == 200
 
         flagged = ApiSettings.for_host("0.0.0.0", allow_remote_hardware=True)
         client = TestClient(create_app(session, flagged))
-        reply = client.post("/api/robot/connect", json=body, headers=bearer(flagged.token))
+        reply = client.post("/api/servo-link/connect", json=body, headers=bearer(flagged.token))
         assert reply.status_code == 200 and reply.json()["backend"] == "ssc32"
         session.servo.disconnect()
 
@@ -359,7 +370,7 @@ def test_cross_site_changes_are_refused(client: TestClient, session: Session):
     assert session.params == GaitParams()
     # DNS rebinding: a foreign name that resolves to this machine, Host and Origin agreeing.
     rebound = {"Host": "evil.example:8000", "Origin": "http://evil.example:8000"}
-    reply = client.post("/api/robot/upload", headers=rebound)
+    reply = client.post("/api/servo-link/upload", headers=rebound)
     assert reply.status_code == 421
     # The API's own pages (the /docs "Try it out") and non-browser clients are fine.
     assert (

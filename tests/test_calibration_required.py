@@ -135,20 +135,22 @@ def test_connect_refuses_a_robot_map_missing_fields_keeps_the_link_and_sends_not
     _break_lx16a_map(session)
     frames_before = session.servo.sim_pose().frames
     with PtyEmulator("lx16a", range(1, 13)) as emulator:
-        reply = client.post("/api/robot/connect", json={"backend": "lx16a", "port": emulator.path})
+        reply = client.post(
+            "/api/servo-link/connect", json={"backend": "lx16a", "port": emulator.path}
+        )
         assert reply.status_code == 409, reply.text
         detail = reply.json()["detail"]
         assert "joint LF_knee: neutral_us, us_per_rad are missing" in detail
         assert "\n" not in detail and "still connected to virtual" in detail
-        status = client.get("/api/robot").json()
+        status = client.get("/api/servo-link").json()
         assert status["connected"] and status["backend"] == "sim"
         assert "LF_knee" in status["last_error"]
-        assert client.post("/api/robot/upload", json={"cycles": 1}).status_code == 200
+        assert client.post("/api/servo-link/upload", json={"cycles": 1}).status_code == 200
         session.servo.wait(10)
         time.sleep(0.2)
         assert emulator.bytes_received == 0
     assert session.servo.sim_pose().frames > frames_before  # the kept sim link still works
-    assert client.get("/api/robot").json()["last_error"] is None  # the upload succeeded
+    assert client.get("/api/servo-link").json()["last_error"] is None  # the upload succeeded
 
 
 def test_the_designer_refuses_the_map_naming_joint_and_field_and_sends_nothing(tmp_path):

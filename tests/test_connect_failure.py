@@ -74,20 +74,22 @@ def test_reopening_the_same_device_that_fails_says_the_link_is_gone(tmp_path):
 
 
 def test_api_502_keeps_the_sim_link_and_reports_last_error(client: TestClient, session: Session):
-    before = client.get("/api/robot").json()
+    before = client.get("/api/servo-link").json()
     assert before["connected"] and before["last_error"] is None
-    reply = client.post("/api/robot/connect", json={"backend": "maestro", "port": "/nonexistent"})
+    reply = client.post(
+        "/api/servo-link/connect", json={"backend": "maestro", "port": "/nonexistent"}
+    )
     assert reply.status_code == 502
     detail = reply.json()["detail"]
     assert "/nonexistent: cannot open" in detail and "still connected to virtual" in detail
-    status = client.get("/api/robot").json()
+    status = client.get("/api/servo-link").json()
     assert status["connected"] is True and status["backend"] == "sim"
     assert status["last_error"] == detail
     frames = session.servo.sim_pose().frames
-    assert client.post("/api/robot/upload", json={"cycles": 1}).status_code == 200
+    assert client.post("/api/servo-link/upload", json={"cycles": 1}).status_code == 200
     session.servo.wait(10)
     assert session.servo.sim_pose().frames == frames + session.plan.params.keyframes
-    assert client.get("/api/robot").json()["last_error"] is None
+    assert client.get("/api/servo-link").json()["last_error"] is None
 
 
 def test_the_designer_shows_the_failed_connect_and_keeps_the_sim(tmp_path):

@@ -299,8 +299,8 @@ def test_api_lists_the_library_and_the_current_model(api):
     assert model["joint_limits"]["LF_knee"]["upper_rad"] == 2.356
     assert model["servo"]["stall_torque_nm"] == 2.108 and model["builtin"] is True
     assert "base_rotation" in model
-    # The servo link status stays at GET /api/robot.
-    assert client.get("/api/robot").json()["backend"] == "sim"
+    # The servo link status stays at GET /api/servo-link.
+    assert client.get("/api/servo-link").json()["backend"] == "sim"
 
 
 def test_api_switches_robots(api):

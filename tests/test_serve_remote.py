@@ -99,16 +99,16 @@ def test_serve_off_loopback_prints_a_token_and_refuses_changes_without_it():
         foreign = {**bearer(token), "Origin": "http://evil.example"}
         assert api.patch("/api/gait", json={"duty": 0.6}, headers=foreign).status_code == 403
         assert api.patch("/api/gait", json={"duty": 0.6}, headers=bearer(token)).status_code == 200
-        assert api.post("/api/robot/stop").status_code == 200  # stop needs no token
+        assert api.post("/api/servo-link/stop").status_code == 200  # stop needs no token
 
         # Real hardware is refused without --allow-remote-hardware, even with the token.
-        assert api.get("/api/robot").json()["hardware_allowed"] is False
+        assert api.get("/api/servo-link").json()["hardware_allowed"] is False
         with PtyEmulator("ssc32", range(12)) as emulator:
             body = {"backend": "ssc32", "port": emulator.path}
-            refused = api.post("/api/robot/connect", json=body, headers=bearer(token))
+            refused = api.post("/api/servo-link/connect", json=body, headers=bearer(token))
             assert refused.status_code == 403, refused.text
             assert "--allow-remote-hardware" in refused.json()["detail"]
-            assert api.get("/api/robot").json()["backend"] == "sim"
+            assert api.get("/api/servo-link").json()["backend"] == "sim"
 
         # The designer: the lock page, and its websocket only with the token.
         page = httpx.get(f"http://127.0.0.1:{served.designer_port}/")
@@ -130,17 +130,19 @@ def test_serve_honours_token_and_allow_remote_hardware():
         api = served.api
         assert api.patch("/api/gait", json={"duty": 0.6}).status_code == 401
         assert api.patch("/api/gait", json={"duty": 0.6}, headers=bearer("given-token")).is_success
-        assert api.get("/api/robot").json()["hardware_allowed"] is True
+        assert api.get("/api/servo-link").json()["hardware_allowed"] is True
         with PtyEmulator("ssc32", range(12)) as emulator:
             body = {"backend": "ssc32", "port": emulator.path}
-            assert api.post("/api/robot/connect", json=body).status_code == 401
-            reply = api.post("/api/robot/connect", json=body, headers=bearer("given-token"))
+            assert api.post("/api/servo-link/connect", json=body).status_code == 401
+            reply = api.post("/api/servo-link/connect", json=body, headers=bearer("given-token"))
             assert reply.status_code == 200, reply.text
             status = reply.json()
             assert status["backend"] == "ssc32" and status["port"] == emulator.path
             assert status["connected"] is True
-            assert api.post("/api/robot/relax").status_code == 200  # no token: it moves nothing
+            assert (
+                api.post("/api/servo-link/relax").status_code == 200
+            )  # no token: it moves nothing
             assert emulator.wait_for(lambda emu: len(emu.relaxes) == 1)
-            api.post("/api/robot/connect", json={}, headers=bearer("given-token"))
+            api.post("/api/servo-link/connect", json={}, headers=bearer("given-token"))
         attempt = try_to_set(served.designer_ws, "Stride (cm)", 6.0, headers=bearer("wrong"))
         assert attempt.status == 401

@@ -55,10 +55,10 @@ def test_an_upload_and_a_drive_through_the_api_import_nothing_while_streaming(tm
         timer.cancel()
         api = f"http://127.0.0.1:{api_port}"
         with httpx.Client(base_url=api, timeout=30) as client:
-            reply = client.post("/api/robot/upload", json={"cycles": 2})  # the first request
+            reply = client.post("/api/servo-link/upload", json={"cycles": 2})  # the first request
             assert reply.status_code == 200, reply.text
             _wait(
-                lambda: client.get("/api/robot").json()["stream"]["state"] == "done",
+                lambda: client.get("/api/servo-link").json()["stream"]["state"] == "done",
                 "the upload to end",
             )
             with connect(f"ws://127.0.0.1:{api_port}/api/drive/ws") as socket:

@@ -404,7 +404,7 @@ def client(chip):
 
 def test_api_connects_the_pca9685_and_plays_a_cycle(client, chip):
     reply = client.post(
-        "/api/robot/connect",
+        "/api/servo-link/connect",
         json={"backend": "pca9685", "i2c_bus": 1, "i2c_address": 0x40, "pwm_frequency_hz": 50},
     )
     assert reply.status_code == 200, reply.text
@@ -412,9 +412,9 @@ def test_api_connects_the_pca9685_and_plays_a_cycle(client, chip):
     assert body["backend"] == "pca9685" and body["connected"]
     assert body["pca9685"] == {"bus": 1, "address": 64, "frequency_hz": 50.0, "oe_gpio": None}
     assert body["pwm_step_us"] == pytest.approx(4.88)
-    assert client.post("/api/robot/upload", json={"cycles": 1}).status_code == 200
+    assert client.post("/api/servo-link/upload", json={"cycles": 1}).status_code == 200
     assert chip.wait_for(lambda c: len(c.frames(CHANNELS_12)) >= 10)
-    client.post("/api/robot/stop", json={})
+    client.post("/api/servo-link/stop", json={})
     assert chip.wait_for(lambda c: c.outputs_us == (None,) * 16, 2)  # the stop released all
 
 
@@ -430,7 +430,7 @@ def test_api_connects_the_pca9685_and_plays_a_cycle(client, chip):
     ],
 )
 def test_api_refuses_bad_pca9685_settings_with_one_line_422(client, chip, body, field):
-    reply = client.post("/api/robot/connect", json={"backend": "pca9685", **body})
+    reply = client.post("/api/servo-link/connect", json={"backend": "pca9685", **body})
     assert reply.status_code == 422, reply.text
     (error,) = reply.json()["errors"]
     assert field in ".".join(map(str, error["loc"])) and "\n" not in error["msg"]

@@ -162,16 +162,16 @@ def _api_client(url: str, deadline: float, tally: ApiTally, seed: int) -> None:
                     tally.gait_changes += 1
                 next_gait = now + rng.uniform(0.5, 1.2)
             if streaming_until is not None and now >= streaming_until:
-                reply = call("POST", "/api/robot/stop", json={"relax": rng.random() < 0.3})
+                reply = call("POST", "/api/servo-link/stop", json={"relax": rng.random() < 0.3})
                 assert reply.json()["streaming"] is False
                 tally.streams_stopped += 1
                 streaming_until = None
                 next_stream = now + rng.uniform(0.5, 2.0)
             elif streaming_until is None and now >= next_stream:
                 if rng.random() < 0.3:
-                    call("POST", "/api/robot/connect", json={"backend": "sim"})
+                    call("POST", "/api/servo-link/connect", json={"backend": "sim"})
                 cycles = rng.choice([None, None, 1, 2, 3])
-                reply = call("POST", "/api/robot/upload", json={"cycles": cycles})
+                reply = call("POST", "/api/servo-link/upload", json={"cycles": cycles})
                 if reply.status_code == 200:
                     tally.streams_started += 1
                     streaming_until = now + rng.uniform(2.0, 5.0)
@@ -182,11 +182,11 @@ def _api_client(url: str, deadline: float, tally: ApiTally, seed: int) -> None:
                         call("PUT", "/api/gait", json=PAPER)
                         tally.gait_changes += 1
                     next_stream = now + rng.uniform(0.3, 1.0)
-            call("GET", "/api/robot")
+            call("GET", "/api/servo-link")
             if rng.random() < 0.1:
                 call("GET", rng.choice(["/api/plan", "/api/export/c-header", "/api/calibration"]))
             time.sleep(0.25)
-        call("POST", "/api/robot/stop", json={})
+        call("POST", "/api/servo-link/stop", json={})
 
 
 def stray_frames(

@@ -64,7 +64,7 @@ def test_the_api_refuses_every_token_from_a_guesser_then_lets_it_try_again(remot
     assert session.params.stride_m == 0.1  # even the right token changed nothing
     # No token is not a guess; the emergency stop stays open.
     assert client.patch("/api/gait", json={"stride_m": 0.06}).status_code == 401
-    assert client.post("/api/robot/stop", json={"relax": False}).status_code == 200
+    assert client.post("/api/servo-link/stop", json={"relax": False}).status_code == 200
     clock.now_s += 60.0
     assert client.patch("/api/gait", json={"stride_m": 0.06}, headers=bearer(TOKEN)).is_success
     assert session.params.stride_m == 0.06

@@ -148,7 +148,14 @@ def create_app(session: Session, settings: ApiSettings | None = None) -> FastAPI
             "designer_port": settings.designer_port,
         }
 
-    routers = (gait.router, servo_link.router, robots.router, calibration.router, export.router)
+    routers = (
+        gait.router,
+        servo_link.router,
+        servo_link.legacy_router,
+        robots.router,
+        calibration.router,
+        export.router,
+    )
     for router in (*routers, tune.router, drive.router):
         app.include_router(router)
 

@@ -45,7 +45,15 @@ CHANGE_RESPONSES: dict[int | str, dict] = {
     429: error("Too many wrong tokens from this address: wait (Retry-After) and try again"),
 }
 # Changes that cannot move a servo, so that no token or Origin rule may ever refuse them.
-EMERGENCY_PATHS = frozenset({"/api/robot/stop", "/api/robot/relax", "/api/drive/stop"})
+EMERGENCY_PATHS = frozenset(
+    {
+        "/api/servo-link/stop",
+        "/api/servo-link/relax",
+        "/api/drive/stop",
+        "/api/robot/stop",  # the servo link's first names, kept as aliases
+        "/api/robot/relax",
+    }
+)
 
 
 def get_session(request: Request) -> Session:

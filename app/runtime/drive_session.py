@@ -11,7 +11,7 @@ the frame and joint; the servos hold the last keyframe sent.
 
 - ``start()`` stands the robot (the first keyframe is the stand) and walks the command;
   ``stop()`` ramps to a stand with four feet down, then ends the stream. The emergency stop
-  (``Session.stop``, ``/api/robot/stop``) ends it at once, as it ends an upload.
+  (``Session.stop``, ``/api/servo-link/stop``) ends it at once, as it ends an upload.
 - Dead-man: the command holds for ``DEADMAN_S`` after the last ``set_command`` or ``touch``;
   after that the robot ramps down to a stand and keeps standing (the stream runs on) until a
   command comes. A dropped link ends the stream as it ends an upload (state ``error``).

@@ -48,10 +48,15 @@ naming each field, `stride_m: Input should be greater than or equal to -0.5`, an
 pydantic's list, each error located, e.g. at `["body", "joints", "RF_knee", "min_us"]`), 502
 when the device fails (the port cannot be opened), 413 for a body over 64 KiB (1 MiB for
 `POST /api/robots/import`). A connect that fails keeps the link there was (the new one is opened
-first) unless it reopens the same device, and `GET /api/robot` reports it in `last_error`.
+first) unless it reopens the same device, and `GET /api/servo-link` reports it in `last_error`.
 A bad gait value (PUT or PATCH) changes nothing; an infeasible set is applied, as a slider move
 would be, and `GET /api/plan` says why (`feasible`, `problems`); nothing infeasible is ever
 sent to a servo.
+
+**Names.** "Robot" is the robot model and the library (`/api/robot/model`, `/api/robots`,
+`trotter robot`); the link to the servo controller is the servo link, `/api/servo-link`. Its
+first names, `/api/robot`, `/api/robot/connect`, `/upload`, `/stop` and `/relax`, still answer,
+with the same rules, for the scripts that use them; they are left out of this table.
 """
 
 

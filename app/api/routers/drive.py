@@ -4,7 +4,7 @@
   ``{forward_mps, lateral_mps, yaw_rate_rad_s, gait}`` (and refreshes the 0.5 s dead-man).
 - ``POST /api/drive/start``: stand, then walk the command on the connected servo controller (the
   simulated one by default). ``POST /api/drive/stop``: ramp down to a stand, then end the
-  stream; like ``/api/robot/stop`` it is open to everyone (no token, any Origin).
+  stream; like ``/api/servo-link/stop`` it is open to everyone (no token, any Origin).
 - ``WS /api/drive/ws``: send the PUT body, or ``{"type": "start" | "stop" | "ping"}`` (a ping
   keeps the dead-man); receive the status after each message and at 10 Hz while driving, and
   ``{"type": "error", "detail": …}`` for a message that is refused.
@@ -127,7 +127,7 @@ def start_drive(session: SessionDep) -> Any:
 @router.post(
     "/api/drive/stop",
     summary="Stop driving: ramp down to a stand with four feet down, then end the stream",
-    description="Open to everyone, like `/api/robot/stop` (the emergency stop, which ends any "
+    description="Open to everyone, like `/api/servo-link/stop` (the emergency stop, which ends any "
     "stream at once).",
     responses=OPEN_RESPONSES,
 )

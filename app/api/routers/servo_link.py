@@ -1,4 +1,7 @@
-"""Robot routes: the servo link's status, connect, upload, stop, relax, and the serial ports.
+"""Servo-link routes: the link's status, connect, upload, stop, relax, and the serial ports.
+
+They live under ``/api/servo-link``; the first names, under ``/api/robot`` (``LEGACY_PREFIX``),
+stay as aliases that scripts may depend on, out of the schema.
 
 Every numeric input is bounded so that no call can tie up the planner or the stream: the baud
 rate is one of the standard rates, the wait after opening a port is at most
@@ -31,6 +34,7 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, status
 from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from app.access.ports import serial_port_refusal
@@ -70,7 +74,10 @@ MAX_GPIO_LINE = 1023
 BackendKind = Literal[BACKEND_KINDS]  # type: ignore[valid-type]
 BaudRate = Literal[STANDARD_BAUD_RATES]  # type: ignore[valid-type]
 
-router = APIRouter(prefix="/api", tags=["robot"])
+PREFIX = "/api/servo-link"
+LEGACY_PREFIX = "/api/robot"
+
+router = APIRouter(prefix="/api", tags=["servo link"])
 
 
 class ConnectRequest(BaseModel):
@@ -168,7 +175,7 @@ class StopRequest(BaseModel):
     relax: bool = Field(False, description="Relax every servo once the stream has ended")
 
 
-class RobotStatus(BaseModel):
+class ServoLinkStatus(BaseModel):
     """The servo link: what it is connected to and what the stream is doing."""
 
     backend: str = Field(description="sim, ssc32, maestro, lx16a or pca9685")
@@ -211,10 +218,10 @@ class PortInfo(BaseModel):
     hwid: str
 
 
-def robot_status(session: Session, settings: SettingsDep) -> RobotStatus:
+def servo_link_status(session: Session, settings: SettingsDep) -> ServoLinkStatus:
     snapshot = session.servo.status()
     connection, stream = snapshot.connection, snapshot.stream
-    return RobotStatus(
+    return ServoLinkStatus(
         backend=connection.kind,
         protocol=connection.protocol,
         port=connection.port,
@@ -257,13 +264,13 @@ REFUSED: dict[int | str, dict] = {
 _MUTATING = [Depends(require_token)]
 
 
-@router.get("/robot", summary="The servo link: backend, port, stream state, frames sent")
-def get_robot(session: SessionDep, settings: SettingsDep) -> RobotStatus:
-    return robot_status(session, settings)
+@router.get("/servo-link", summary="The servo link: backend, port, stream state, frames sent")
+def get_servo_link(session: SessionDep, settings: SettingsDep) -> ServoLinkStatus:
+    return servo_link_status(session, settings)
 
 
 @router.post(
-    "/robot/connect",
+    "/servo-link/connect",
     summary="Connect a servo controller (then closes the previous one; a failure keeps it)",
     dependencies=_MUTATING,
     responses={
@@ -278,7 +285,7 @@ def get_robot(session: SessionDep, settings: SettingsDep) -> RobotStatus:
 )
 def connect(
     session: SessionDep, settings: SettingsDep, request: ConnectRequest | None = None
-) -> RobotStatus:
+) -> ServoLinkStatus:
     request = request or ConnectRequest()
     refusal = remote_hardware_refusal(settings, request.backend)
     if refusal is None and request.port is not None:
@@ -297,18 +304,18 @@ def connect(
         raise _conflict(exc) from None
     except BackendError as exc:
         raise HTTPException(status.HTTP_502_BAD_GATEWAY, detail=str(exc)) from None
-    return robot_status(session, settings)
+    return servo_link_status(session, settings)
 
 
 @router.post(
-    "/robot/upload",
+    "/servo-link/upload",
     summary="Stream the current plan (validated first: nothing unchecked is sent)",
     dependencies=_MUTATING,
     responses={**CHANGE_RESPONSES, **REFUSED},
 )
 def upload(
     session: SessionDep, settings: SettingsDep, request: UploadRequest | None = None
-) -> RobotStatus:
+) -> ServoLinkStatus:
     request = request or UploadRequest()
     plan = session.plan  # validated and sent as this one object, whatever changes meanwhile
     refusal = keyframe_rate_refusal(plan)
@@ -320,28 +327,28 @@ def upload(
         return refused_response(exc)  # type: ignore[return-value]
     except StreamError as exc:
         raise _conflict(exc) from None
-    return robot_status(session, settings)
+    return servo_link_status(session, settings)
 
 
 @router.post(
-    "/robot/stop",
+    "/servo-link/stop",
     summary="Emergency stop: ends the stream within one keyframe interval (no token needed)",
     responses=OPEN_RESPONSES,
 )
 def stop(
     session: SessionDep, settings: SettingsDep, request: StopRequest | None = None
-) -> RobotStatus:
+) -> ServoLinkStatus:
     request = request or StopRequest()
     session.stop(relax=request.relax)
-    return robot_status(session, settings)
+    return servo_link_status(session, settings)
 
 
 @router.post(
-    "/robot/relax",
+    "/servo-link/relax",
     summary="Stop any stream and relax every servo (they go limp; no token needed)",
     responses={**OPEN_RESPONSES, 409: error("Not connected"), 502: error("Device error")},
 )
-def relax(session: SessionDep, settings: SettingsDep) -> RobotStatus:
+def relax(session: SessionDep, settings: SettingsDep) -> ServoLinkStatus:
     session.stop()
     try:
         session.servo.relax()
@@ -351,9 +358,29 @@ def relax(session: SessionDep, settings: SettingsDep) -> RobotStatus:
         message = str(exc).splitlines()[0]
         code = 502 if message.startswith("device error") else status.HTTP_409_CONFLICT
         raise HTTPException(code, detail=message) from None
-    return robot_status(session, settings)
+    return servo_link_status(session, settings)
 
 
-@router.get("/ports", summary="The serial ports this machine can see", tags=["robot"])
+@router.get("/ports", summary="The serial ports this machine can see", tags=["servo link"])
 def get_ports() -> list[PortInfo]:
     return [PortInfo(**port.to_dict()) for port in list_ports()]
+
+
+def _legacy_router() -> APIRouter:
+    """The same routes under ``LEGACY_PREFIX``, hidden from the schema."""
+    legacy = APIRouter(include_in_schema=False)
+    for route in router.routes:
+        if isinstance(route, APIRoute) and route.path.startswith(PREFIX):
+            legacy.add_api_route(
+                LEGACY_PREFIX + route.path.removeprefix(PREFIX),
+                route.endpoint,
+                methods=sorted(route.methods or ()),
+                dependencies=route.dependencies,
+                response_model=route.response_model,
+                status_code=route.status_code,
+                responses=route.responses,
+            )
+    return legacy
+
+
+legacy_router = _legacy_router()
