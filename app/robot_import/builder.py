@@ -2,7 +2,7 @@
 
 ``build_robot`` returns the folder contents (URDF, meshes, ``robot.json``, servo map) without
 writing anything, fast enough to regenerate while a slider moves; ``.save()`` writes it into
-the user's robot library. The layout is ``paper_layout``'s, so the built-in robot's numbers
+the user's robot library. The layout is ``paper_urdf``'s, so the built-in robot's numbers
 give the built-in robot's geometry.
 
 Masses default to the built-in robot's model for the chosen servo: body 0.40 kg plus the four
@@ -26,7 +26,7 @@ from app.robot_import.dimensions import DIMENSION_RANGES_M
 from app.robot_import.errors import RobotBuildError
 from app.robot_import.folder import ROBOT_FILE, RobotFolder, json_text
 from app.robot_import.names import check_robot_name
-from app.robot_import.paper_layout import (
+from app.robot_import.paper_urdf import (
     LinkInertial,
     body_size_m,
     mesh_inertial,

@@ -2,7 +2,7 @@
 
 Run after editing the URDF:  uv run python assets/robots/little_quadruped/build_meshes.py
 
-The shapes come from ``app.robot_import.paper_layout.paper_meshes``, the same code that draws a
+The shapes come from ``app.robot_import.paper_urdf.paper_meshes``, the same code that draws a
 robot built from its dimensions (``trotter robot new``): every link frame sits on its joint
 axis, the meshes hang along -z from it, so the body is 23 cm long, the legs hang straight at
 zero angles and the foot's lowest point is the foot link's origin, the point the planner puts
@@ -20,7 +20,7 @@ import trimesh
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[2]))
 
-from app.robot_import.paper_layout import paper_dimensions, paper_meshes  # noqa: E402
+from app.robot_import.paper_urdf import paper_dimensions, paper_meshes  # noqa: E402
 
 
 def build(robot_dir: Path = HERE) -> dict[str, trimesh.Trimesh]:

@@ -1,4 +1,4 @@
-"""The paper's robot layout (Fig. 2, equations (1)-(7)) as a URDF and its visual meshes.
+"""The paper's leg layout (Fig. 2, equations (1)-(7)) written as a URDF with its visual meshes.
 
 Each leg: ``<LEG>_hip`` rolls about ±x at (±b, ±w, -h) from the body centre, ``<LEG>_shoulder``
 pitches about -y at L1 below it, ``<LEG>_knee`` about -y at L2 below that, and the fixed
