@@ -17,7 +17,6 @@ instead, with the commanded and planned body paths.
 from __future__ import annotations
 
 import errno
-import sys
 import threading
 import time
 from collections import deque
@@ -52,6 +51,7 @@ from app.ui.plots import CycleCurves, build_charts, sample_cycle
 from app.ui.request_hook import start_guarded_viser
 from app.ui.scene import RobotScene, ScenePose, loop_cycles
 from app.ui.value_resend import check_value_resend, resend_value
+from app.ui.viser_thread import start_server_and_find_threads
 
 PLAYBACK_HZ = 60.0
 CHART_EVERY_TICKS = 6  # the time marker and scrubber move at 10 Hz
@@ -115,20 +115,17 @@ class Designer:
         self.access = DesignerAccess(
             host, self.settings.token, self._emergency_stop, self.settings.wrong_tokens
         )
-        # Hand the GIL round every 0.5 ms (default 5 ms), so the playback thread wakes on time
-        # while viser's event loop serialises messages.
-        sys.setswitchinterval(0.0005)
-        before = set(threading.enumerate())
-        self.server = start_guarded_viser(
-            self.access,
-            lambda: viser.ViserServer(host=host, port=port, label="Trotter", verbose=False),
+        # viser's event loop thread, which serialises and writes every message.
+        self.server, self.websocket_threads = start_server_and_find_threads(
+            lambda: start_guarded_viser(
+                self.access,
+                lambda: viser.ViserServer(host=host, port=port, label="Trotter", verbose=False),
+            )
         )
         if port and self.server.get_port() != port:  # viser moved on from a busy port
             taken = self.server.get_port()
             self.server.stop()
             raise OSError(errno.EADDRINUSE, f"port {port} is in use (viser offered {taken})")
-        # viser's event loop thread, which serialises and writes every message.
-        self.websocket_threads = [t for t in threading.enumerate() if t not in before]
         self.server.gui.configure_theme(control_width="large", dark_mode=False)
         self.server.initial_camera.position = (0.3, -0.85, 0.45)
         self.server.initial_camera.look_at = (0.3, 0.0, 0.05)
