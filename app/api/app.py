@@ -31,6 +31,7 @@ from starlette.requests import ClientDisconnect
 from app.access.hosts import HostPolicy
 from app.api.deps import EMERGENCY_PATHS, ApiSettings
 from app.api.edge import EdgeGuard, local_of
+from app.api.request_body import check_body_handed_on, keep_body
 from app.api.routers import calibration, drive, export, gait, robots, servo_link, tune
 from app.model.robot import ASSETS_DIR
 from app.runtime.session import Session
@@ -102,12 +103,13 @@ async def guard_request(
                     )
         except ClientDisconnect:  # nobody is left to answer
             return Response(status_code=400)
-        request._body = body
+        keep_body(request, body)  # the route reads the body this guard read
     return await call_next(request)
 
 
 def create_app(session: Session, settings: ApiSettings | None = None) -> FastAPI:
     settings = settings or ApiSettings()
+    check_body_handed_on()  # the chunked-body guard needs it: fails loudly on another Starlette
     app = FastAPI(
         title="Trotter API",
         version="0.1.0",
