@@ -20,6 +20,7 @@ from viser.extras import ViserUrdf
 
 from app.model.robot import LEGS, Robot, RobotModelError
 from app.ui.frame_poses import send_orientations
+from app.ui.urdf_internals import read_urdf_drawing
 
 
 class FastViserUrdf(ViserUrdf):
@@ -32,7 +33,8 @@ class FastViserUrdf(ViserUrdf):
 
     Planning reads only the URDF's joints (``app.model.urdf_joints``); this is where its links
     (meshes, materials) are read, so a URDF yourdfpy cannot read is a one-line ``RobotModelError``
-    here.
+    here. What viser drew (its frames, meshes and model) comes from ``app.ui.urdf_internals``,
+    which fails loudly if a viser upgrade moved it.
     """
 
     def __init__(self, target: viser.ViserServer, urdf_path: Path, **kwargs: Any) -> None:
@@ -41,13 +43,12 @@ class FastViserUrdf(ViserUrdf):
         except Exception as exc:
             raise RobotModelError(f"{urdf_path.name}: cannot read the URDF ({exc})") from exc
         self.root_frame: viser.FrameHandle | None = None  # set by add_robot_urdf
+        self.drawing = read_urdf_drawing(self)
         self._actuated: list[tuple[viser.SceneNodeHandle, np.ndarray, np.ndarray]] = []
         names = list(self.get_actuated_joint_names())
-        by_name = dict(
-            zip([j.name for j in self._joint_map_values], self._joint_frames, strict=False)
-        )
+        by_name = self.drawing.frame_of_joint
         for name in names:
-            joint = self._urdf.joint_map[name]
+            joint = self.drawing.model.joint_map[name]
             origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
             origin_wxyz = tf.SO3.from_matrix(origin[:3, :3]).wxyz
             axis = np.asarray(joint.axis, dtype=float)
@@ -65,24 +66,25 @@ class FastViserUrdf(ViserUrdf):
         A link belongs to a leg when it hangs below that leg's hip joint: ``hip_joints`` are
         their URDF names in ``LEGS`` order (``Robot.urdf_joint_names[0::3]``).
         """
+        model = self.drawing.model
         leg_of_link: dict[str, str] = {}
         for leg, hip in zip(LEGS, hip_joints, strict=True):
-            below = [self._urdf.joint_map[hip].child]
+            below = [model.joint_map[hip].child]
             while below:
                 link = below.pop()
                 leg_of_link[link] = leg
-                below += [j.child for j in self._urdf.joint_map.values() if j.parent == link]
-        scene = self._urdf.scene
+                below += [j.child for j in model.joint_map.values() if j.parent == link]
+        scene = model.scene
         meshes: dict[str, list[tuple[viser.SceneNodeHandle, trimesh.Trimesh]]] = {
             leg: [] for leg in LEGS
         }
-        for (key, mesh), handle in zip(scene.geometry.items(), self._meshes, strict=True):
+        for (key, mesh), handle in zip(scene.geometry.items(), self.drawing.meshes, strict=True):
             link = scene.graph.transforms.parents[key]
             if link not in leg_of_link:
                 continue
             drawn = mesh.copy()  # placed as ViserUrdf places it
-            drawn.apply_scale(self._scale)
-            drawn.apply_transform(self._urdf.get_transform(key, link, collision_geometry=False))
+            drawn.apply_scale(self.drawing.scale)
+            drawn.apply_transform(model.get_transform(key, link, collision_geometry=False))
             meshes[leg_of_link[link]].append((handle, drawn))
         return meshes
 
