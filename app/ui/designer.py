@@ -47,6 +47,7 @@ from app.ui.controls import (
     knee_label,
     reset_hint,
 )
+from app.ui.handles import set_value
 from app.ui.plots import CycleCurves, build_charts, sample_cycle
 from app.ui.request_hook import start_guarded_viser
 from app.ui.scene import RobotScene, ScenePose, loop_cycles
@@ -313,13 +314,13 @@ class Designer:
             return
         names = list_presets(self._robot_key())
         self.presets.saved.options = names
-        self.presets.saved.value = path.stem  # type: ignore[misc]  # mypy misses viser's value setter
+        set_value(self.presets.saved, path.stem)
         self.presets.message.content = f"Saved preset **{path.stem}**."
 
     def _on_tuned_preset(self, name: str) -> None:
         """The Tune panel saved a preset: list it, chosen, in the Presets folder."""
         self.presets.saved.options = list_presets(self._robot_key())
-        self.presets.saved.value = name  # type: ignore[misc]  # mypy misses viser's value setter
+        set_value(self.presets.saved, name)
 
     def _on_load_preset(self, _event: viser.GuiEvent) -> None:
         name = self.presets.saved.value
@@ -371,12 +372,12 @@ class Designer:
                         slider.max = shown
                     if shown < slider.min:
                         slider.min = shown
-                    slider.value = shown  # type: ignore[misc]  # mypy misses viser's value setter
-                self.gait.gait.value = change.params.gait  # type: ignore[misc]
+                    set_value(slider, shown)
+                set_value(self.gait.gait, change.params.gait)
                 knees = knee_label(change.params.knee_sign)
                 if knees not in self.gait.knees.options:
                     self.gait.knees.options = [*KNEE_CHOICES, knees]
-                self.gait.knees.value = knees  # type: ignore[misc]  # viser's value setter
+                set_value(self.gait.knees, knees)
                 self.gait.status.content = _status_markdown(change.plan)
                 self.gait.readouts.content = _readouts_markdown(change.active_plan)
                 self.scene.show_plan(active, change.plan.infeasible_legs)
@@ -487,7 +488,7 @@ class Designer:
                     if self.playing:
                         t_cycle = self._t_s % params.period_s
                         with self._applying.setting():
-                            self.playback.time.value = round(t_cycle, 3)  # type: ignore[misc]  # mypy misses viser's value setter
+                            set_value(self.playback.time, round(t_cycle, 3))
                         self.charts.update(self._curves, t_cycle)
             self.server.flush()
 

@@ -39,6 +39,7 @@ from app.planning.drive_planner import DriveCommand, DriveFrame, DriveGait, undr
 from app.runtime.drive_session import DriveStatus
 from app.runtime.session import Session
 from app.ui.code_changes import CodeChanges
+from app.ui.handles import set_value
 from app.ui.scene import ScenePose
 
 # The gaits a robot can be driven with (the pronk has a phase with no foot down).
@@ -247,7 +248,7 @@ class DrivePanel:
         with self._applying.setting():
             for key, value in values.items():
                 slider = self.controls.sliders[key]
-                slider.value = float(np.clip(value, slider.min, slider.max))  # type: ignore[misc]  # viser's value setter
+                set_value(slider, float(np.clip(value, slider.min, slider.max)))
         self.send(event.client_id)
 
     def slider_values(self) -> dict[str, float]:
@@ -289,7 +290,7 @@ class DrivePanel:
         zero, so a later Start stands still until it is steered."""
         with self._applying.setting():
             for slider in self.controls.sliders.values():
-                slider.value = 0.0  # type: ignore[misc]  # viser's value setter
+                set_value(slider, 0.0)
         self.send()
         self.session.drive.stop()
         self._sent = None
@@ -378,9 +379,9 @@ class DrivePanel:
                 shown = DRIVE_AXES[key].to_display(value)
                 slider = c.sliders[key]
                 if slider.value != shown:
-                    slider.value = float(np.clip(shown, slider.min, slider.max))  # type: ignore[misc]
+                    set_value(slider, float(np.clip(shown, slider.min, slider.max)))
             if c.gait.value != status.command.gait:
-                c.gait.value = status.command.gait  # type: ignore[misc]  # viser's value setter
+                set_value(c.gait, status.command.gait)
         # Sent only when changed: this runs ten times a second in every designer.
         _set_content(c.status, _status_markdown(status))
         if status.clipped:

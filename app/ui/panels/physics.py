@@ -32,6 +32,7 @@ from app.planning.gait import GaitPlan
 from app.runtime.session import Session, SessionChange
 from app.ui.fast_urdf import add_robot_urdf, remove_urdf
 from app.ui.frame_poses import send_orientations, send_positions
+from app.ui.handles import set_value
 
 if TYPE_CHECKING:  # viser does not re-export the type its add_progress_bar returns
     from viser._gui_handles import GuiProgressBarHandle
@@ -336,7 +337,7 @@ class PhysicsPanel:
             self._generation += 1
             generation = self._generation
             self._sent_progress = 0.0
-            self.controls.progress.value = 0.0  # type: ignore[misc]  # mypy misses viser's value setter
+            set_value(self.controls.progress, 0.0)
             self.controls.progress.animated = True
             self.controls.status.content = (
                 f"Running {settings.cycles} cycles ({settings.interpolation}) in MuJoCo…"
@@ -360,7 +361,7 @@ class PhysicsPanel:
             return
         if fraction - self._sent_progress >= PROGRESS_STEP or fraction >= 1.0:
             self._sent_progress = fraction
-            self.controls.progress.value = round(100.0 * fraction, 1)  # type: ignore[misc]  # mypy misses viser's value setter
+            set_value(self.controls.progress, round(100.0 * fraction, 1))
 
     def _on_done(self, job: SimulationJob) -> None:
         # Worker thread.
@@ -372,13 +373,13 @@ class PhysicsPanel:
                 self.controls.status.content = "Cancelled."
                 return
             if job.error is not None:
-                self.controls.progress.value = 0.0  # type: ignore[misc]  # mypy misses viser's value setter
+                set_value(self.controls.progress, 0.0)
                 self.controls.status.content = f"**Physics check failed:** {job.error}"
                 return
             result = job.result
             assert result is not None
             self._result = result
-            self.controls.progress.value = 100.0  # type: ignore[misc]  # mypy misses viser's value setter
+            set_value(self.controls.progress, 100.0)
             with self.server.atomic():
                 self.controls.status.content = (
                     f"Done: {result.settings.cycles} cycles simulated in "

@@ -32,6 +32,7 @@ from app.runtime.session import Session
 from app.servo.calibration import CalibrationError
 from app.servo.streamer import StreamError
 from app.ui.code_changes import CodeChanges
+from app.ui.handles import set_value
 
 DIMENSION_LABELS = {
     "b_m": "b: hip axes from centre, x (cm)",
@@ -172,7 +173,7 @@ class RobotModelPanel:
 
     def _set(self, handle: viser.GuiInputHandle, value: object) -> None:
         with self._quietly():
-            handle.value = value  # type: ignore[misc]  # mypy misses viser's value setter
+            set_value(handle, value)
 
     def _quietly(self) -> contextlib.AbstractContextManager[None]:
         return self._showing.setting()
@@ -188,22 +189,22 @@ class RobotModelPanel:
         name = self._base.name
         with self._quietly():
             c.robot.options = self._names(name)
-            c.robot.value = name  # type: ignore[misc]  # mypy misses viser's value setter
+            set_value(c.robot, name)
             data = robot.to_dict()
             paper = "b_m" in data
             for key, handle in c.dimensions.items():
                 handle.disabled = not paper
                 if paper:
-                    handle.value = round(100 * data[key], 4)  # type: ignore[misc]
+                    set_value(handle, round(100 * data[key], 4))
             for j, joint in enumerate(JOINTS):
                 lower, upper = c.limits[joint]
-                lower.value = round(math.degrees(robot.joint_lower_rad[0, j]), 2)  # type: ignore[misc]
-                upper.value = round(math.degrees(robot.joint_upper_rad[0, j]), 2)  # type: ignore[misc]
+                set_value(lower, round(math.degrees(robot.joint_lower_rad[0, j]), 2))
+                set_value(upper, round(math.degrees(robot.joint_upper_rad[0, j]), 2))
             masses = _link_masses(robot)
             if masses is not None:
                 for key, handle in c.masses.items():
-                    handle.value = round(getattr(masses, key) * MASS_LABELS[key][1], 4)  # type: ignore[misc]
-            c.servo.value = _servo_key(robot)  # type: ignore[misc]
+                    set_value(handle, round(getattr(masses, key) * MASS_LABELS[key][1], 4))
+            set_value(c.servo, _servo_key(robot))
         if self.editing:
             c.message.content = (
                 f"Editing a copy of **{name}**, not saved: *Save as new robot* keeps it."
@@ -274,10 +275,12 @@ class RobotModelPanel:
         with self._quietly():
             for field in fields(masses):
                 handle = self.controls.masses[field.name]
-                handle.value = round(getattr(masses, field.name) * MASS_LABELS[field.name][1], 4)  # type: ignore[misc]
+                set_value(
+                    handle, round(getattr(masses, field.name) * MASS_LABELS[field.name][1], 4)
+                )
             for joint, (lower, upper) in self.controls.limits.items():
-                lower.value = -min(defaults[joint], half_deg)  # type: ignore[misc]
-                upper.value = min(defaults[joint], half_deg)  # type: ignore[misc]
+                set_value(lower, -min(defaults[joint], half_deg))
+                set_value(upper, min(defaults[joint], half_deg))
         self.edit()
 
     def _values(self, name: str) -> dict:

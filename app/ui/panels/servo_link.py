@@ -41,6 +41,7 @@ from app.servo.pca9685_counts import prescale_for
 from app.servo.streamer import StreamError, StreamState
 from app.ui.fast_urdf import add_robot_urdf, remove_urdf
 from app.ui.frame_poses import send_positions
+from app.ui.handles import set_value
 
 if TYPE_CHECKING:  # viser does not re-export the type its add_progress_bar returns
     from viser._gui_handles import GuiProgressBarHandle
@@ -274,7 +275,7 @@ class RobotPanel:
 
     def _pick_port(self) -> None:
         if self.robot.ports.value != NO_PORT:
-            self.robot.port.value = self.robot.ports.value  # type: ignore[misc]  # mypy misses viser's value setter
+            set_value(self.robot.port, self.robot.ports.value)
 
     def connect(self) -> bool:
         self.clear_notice()
@@ -363,8 +364,8 @@ class RobotPanel:
 
     def _show_joint(self) -> None:
         servo = self.session.servo.servo_map.joints[self.calibration.joint.value]
-        self.calibration.neutral.value = round(servo.neutral_us)  # type: ignore[misc]  # mypy misses viser's value setter
-        self.calibration.direction.value = "+1" if servo.direction > 0 else "-1"  # type: ignore[misc]  # mypy misses viser's value setter
+        set_value(self.calibration.neutral, round(servo.neutral_us))
+        set_value(self.calibration.direction, "+1" if servo.direction > 0 else "-1")
 
     def _nudge(self, *, neutral_us: float | None = None, direction: int | None = None) -> None:
         joint = self.calibration.joint.value
@@ -397,7 +398,7 @@ class RobotPanel:
     def refresh_status(self) -> None:
         status = self.session.servo.status()
         stream = status.stream
-        self.robot.progress.value = 100.0 * (stream.progress or 0.0)  # type: ignore[misc]  # mypy misses viser's value setter
+        set_value(self.robot.progress, 100.0 * (stream.progress or 0.0))
         self.robot.progress.animated = stream.state == StreamState.STREAMING
         self.robot.status.content = _stream_markdown(status)
         step_us = status.connection.step_us

@@ -30,6 +30,7 @@ import viser.uplot as uplot
 from app.planning.presets import PresetError
 from app.runtime.session import Session, SessionChange
 from app.tuning.space import TuningError
+from app.ui.handles import set_value
 from app.ui.panels.tune_setup import (
     DEFAULT_CYCLES,
     DEFAULT_TRIALS,
@@ -388,7 +389,7 @@ class TunePanel:
                 slider = self.controls.bounds[p.field]
                 slider.min = min(p.minimum, slider.min)
                 slider.max = max(p.maximum, slider.max)
-                slider.value = (p.default_low, p.default_high)  # type: ignore[misc]  # viser's setter
+                set_value(slider, (p.default_low, p.default_high))
                 slider.min, slider.max = p.minimum, p.maximum
 
     def setup(self) -> TuneSetup:
@@ -459,7 +460,7 @@ class TunePanel:
         except TuningError as exc:
             self.controls.message.content = f"**Not applied:** {_one_line(exc)}"
             return None
-        self.physics.controls.show_robot.value = True  # type: ignore[misc]  # viser's setter
+        set_value(self.physics.controls.show_robot, True)
         job = self.physics.run()
         walking = (
             "the physics check runs it (the translucent blue robot)"
@@ -606,7 +607,7 @@ class TunePanel:
             for k, new in enumerate(command_display(self.session.params)):
                 handle, old = handles[k], followed[k]
                 if new != old and handle.value == old and abs(new) <= limits[k]:
-                    handle.value = new  # type: ignore[misc]  # viser's setter
+                    set_value(handle, new)
                     followed[k] = new
             self._command_shown = (followed[0], followed[1])
 
