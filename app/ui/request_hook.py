@@ -23,6 +23,7 @@ from collections.abc import Awaitable, Callable
 from http import HTTPStatus
 from typing import Any, Protocol, TypeVar
 
+import viser
 import websockets.asyncio.server
 from websockets.asyncio.server import ServerConnection
 from websockets.datastructures import Headers
@@ -118,8 +119,8 @@ def start_guarded_viser(guard: RequestGuard, start: Callable[[], ServerT]) -> Se
     if not installed:
         server.stop()
         raise RequestGuardMissingError(
-            "viser did not start its server through websockets.asyncio.server.serve, so the "
-            "designer's request guard (Origin and token checks) cannot run: this viser version "
-            "is not supported (see app/ui/request_hook.py)"
+            f"viser {viser.__version__} did not start its server through "
+            "websockets.asyncio.server.serve, so the designer's request guard (Origin and token "
+            "checks) cannot run: this viser version is not supported (see app/ui/request_hook.py)"
         )
     return server
