@@ -17,7 +17,6 @@ instead, with the commanded and planned body paths.
 from __future__ import annotations
 
 import errno
-import sys
 import threading
 import time
 from collections import deque
@@ -48,10 +47,12 @@ from app.ui.controls import (
     knee_label,
     reset_hint,
 )
+from app.ui.handles import set_value
 from app.ui.plots import CycleCurves, build_charts, sample_cycle
 from app.ui.request_hook import start_guarded_viser
 from app.ui.scene import RobotScene, ScenePose, loop_cycles
 from app.ui.value_resend import check_value_resend, resend_value
+from app.ui.viser_thread import start_server_and_find_threads
 
 PLAYBACK_HZ = 60.0
 CHART_EVERY_TICKS = 6  # the time marker and scrubber move at 10 Hz
@@ -115,20 +116,17 @@ class Designer:
         self.access = DesignerAccess(
             host, self.settings.token, self._emergency_stop, self.settings.wrong_tokens
         )
-        # Hand the GIL round every 0.5 ms (default 5 ms), so the playback thread wakes on time
-        # while viser's event loop serialises messages.
-        sys.setswitchinterval(0.0005)
-        before = set(threading.enumerate())
-        self.server = start_guarded_viser(
-            self.access,
-            lambda: viser.ViserServer(host=host, port=port, label="Trotter", verbose=False),
+        # viser's event loop thread, which serialises and writes every message.
+        self.server, self.websocket_threads = start_server_and_find_threads(
+            lambda: start_guarded_viser(
+                self.access,
+                lambda: viser.ViserServer(host=host, port=port, label="Trotter", verbose=False),
+            )
         )
         if port and self.server.get_port() != port:  # viser moved on from a busy port
             taken = self.server.get_port()
             self.server.stop()
             raise OSError(errno.EADDRINUSE, f"port {port} is in use (viser offered {taken})")
-        # viser's event loop thread, which serialises and writes every message.
-        self.websocket_threads = [t for t in threading.enumerate() if t not in before]
         self.server.gui.configure_theme(control_width="large", dark_mode=False)
         self.server.initial_camera.position = (0.3, -0.85, 0.45)
         self.server.initial_camera.look_at = (0.3, 0.0, 0.05)
@@ -316,13 +314,13 @@ class Designer:
             return
         names = list_presets(self._robot_key())
         self.presets.saved.options = names
-        self.presets.saved.value = path.stem  # type: ignore[misc]  # mypy misses viser's value setter
+        set_value(self.presets.saved, path.stem)
         self.presets.message.content = f"Saved preset **{path.stem}**."
 
     def _on_tuned_preset(self, name: str) -> None:
         """The Tune panel saved a preset: list it, chosen, in the Presets folder."""
         self.presets.saved.options = list_presets(self._robot_key())
-        self.presets.saved.value = name  # type: ignore[misc]  # mypy misses viser's value setter
+        set_value(self.presets.saved, name)
 
     def _on_load_preset(self, _event: viser.GuiEvent) -> None:
         name = self.presets.saved.value
@@ -374,12 +372,12 @@ class Designer:
                         slider.max = shown
                     if shown < slider.min:
                         slider.min = shown
-                    slider.value = shown  # type: ignore[misc]  # mypy misses viser's value setter
-                self.gait.gait.value = change.params.gait  # type: ignore[misc]
+                    set_value(slider, shown)
+                set_value(self.gait.gait, change.params.gait)
                 knees = knee_label(change.params.knee_sign)
                 if knees not in self.gait.knees.options:
                     self.gait.knees.options = [*KNEE_CHOICES, knees]
-                self.gait.knees.value = knees  # type: ignore[misc]  # viser's value setter
+                set_value(self.gait.knees, knees)
                 self.gait.status.content = _status_markdown(change.plan)
                 self.gait.readouts.content = _readouts_markdown(change.active_plan)
                 self.scene.show_plan(active, change.plan.infeasible_legs)
@@ -490,7 +488,7 @@ class Designer:
                     if self.playing:
                         t_cycle = self._t_s % params.period_s
                         with self._applying.setting():
-                            self.playback.time.value = round(t_cycle, 3)  # type: ignore[misc]  # mypy misses viser's value setter
+                            set_value(self.playback.time, round(t_cycle, 3))
                         self.charts.update(self._curves, t_cycle)
             self.server.flush()
 
