@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from pydantic import ValidationError
 
-from app.core import signals
+from app.core import errors, signals
 from app.core.files import write_atomic
 from app.model.robot import DEFAULT_ROBOT_DIR, Robot, RobotModelError, load_robot
 from app.model.robot_library import RobotLibraryError, resolve_robot
@@ -52,8 +52,10 @@ GAIT_FLAGS: dict[str, str] = {
 }
 
 
-class UserError(Exception):
-    """A mistake in the user's input: reported in one line, exit code 2."""
+class UserError(errors.UserError):
+    """A mistake in the user's input, phrased for the terminal (naming the flag): ``main``
+    reports it in one line, exit code 2. Library errors are turned into it where the command
+    knows which flag they came from."""
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.core.errors import UserError
 from app.model.urdf_joints import (
     JointTree,
     MalformedXmlError,
@@ -92,7 +93,7 @@ _STANCE_MARGIN_RAD = 0.1
 _MAX_FOOT_RADIUS_M = 0.5
 
 
-class RobotModelError(ValueError):
+class RobotModelError(UserError, ValueError):
     """The URDF or robot settings do not describe a robot Trotter can plan for."""
 
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from app.core.errors import UserError
 from app.core.paths import user_robots_dir
 from app.model.robot import ASSETS_DIR, Robot
 
@@ -27,7 +28,7 @@ BUILTIN_ROBOTS_DIR = ASSETS_DIR / "robots"
 ROBOT_FILE = "robot.json"
 
 
-class RobotLibraryError(ValueError):
+class RobotLibraryError(UserError, ValueError):
     """An unknown robot name or a folder that is not a robot; one line."""
 
 

@@ -15,6 +15,7 @@ from functools import cache
 from pathlib import Path
 from typing import Literal
 
+from app.core.errors import UserError
 from app.model.robot import ASSETS_DIR, ServoSpec
 
 SERVO_LIBRARY_PATH = ASSETS_DIR / "servos.json"
@@ -23,7 +24,7 @@ KGF_CM_TO_NM = 0.0980665
 DEFAULT_SERVO = "DS3218MG"
 
 
-class ServoLibraryError(ValueError):
+class ServoLibraryError(UserError, ValueError):
     """An unknown servo, or a library file that is not valid; one line."""
 
 

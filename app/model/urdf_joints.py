@@ -23,8 +23,10 @@ from typing import Any
 import numpy as np
 from lxml import etree
 
+from app.core.errors import UserError
 
-class UrdfReadError(ValueError):
+
+class UrdfReadError(UserError, ValueError):
     """The file is missing or is not a URDF whose joints can be read."""
 
 

@@ -23,6 +23,7 @@ from multiprocessing.connection import Connection
 from multiprocessing.synchronize import Event
 from typing import TYPE_CHECKING
 
+from app.core.errors import TrotterError
 from app.physics.mujoco_log import LOGGER as MUJOCO_LOGGER
 from app.physics.result import PhysicsResult
 from app.physics.settings import SimulationSettings
@@ -47,7 +48,7 @@ else:
     _CONTEXT = multiprocessing.get_context("spawn")
 
 
-class PhysicsProcessError(RuntimeError):
+class PhysicsProcessError(TrotterError, RuntimeError):
     """The physics process ended without a result (killed, or crashed inside MuJoCo)."""
 
 

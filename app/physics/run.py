@@ -25,6 +25,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
+from app.core.errors import TrotterError, UserError
 from app.physics.metrics import RunRecord, compute_metrics, quat_multiply, roll_pitch_yaw
 from app.physics.metrics import yaw_quaternion as _yaw_quaternion
 from app.physics.model import ContactSettings, QuadrupedModel, build_model
@@ -41,15 +42,15 @@ _DROP_CLEARANCE_M = 0.001
 _REPORT_EVERY_SAMPLES = 20
 
 
-class SimulationCancelledError(Exception):
+class SimulationCancelledError(TrotterError):
     """The run was cancelled through its cancel event."""
 
 
-class InfeasiblePlanError(ValueError):
+class InfeasiblePlanError(UserError, ValueError):
     """The plan has problems (unreachable targets, limits, speed): there is nothing to run."""
 
 
-class PhysicsUnstableError(RuntimeError):
+class PhysicsUnstableError(TrotterError, RuntimeError):
     """MuJoCo's integration blew up (it then resets the state): the numbers would be garbage."""
 
 

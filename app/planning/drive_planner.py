@@ -42,6 +42,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from app.core.errors import UserError
 from app.model.kinematics import IKStatus, inverse_kinematics
 from app.model.robot import JOINTS, LEGS, Robot
 from app.planning import body_path
@@ -183,7 +184,7 @@ class DriveFrame:
         }
 
 
-class DriveRefusedError(ValueError):
+class DriveRefusedError(UserError, ValueError):
     """No command gives a feasible next keyframe (or the robot cannot stand or walk the gait);
     names the frame, leg and joint where there is one."""
 

@@ -25,6 +25,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from app.core.errors import UserError
 from app.core.files import write_atomic
 from app.core.paths import data_dir
 from app.model.robot import DEFAULT_ROBOT_DIR
@@ -35,7 +36,7 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,63}$")
 _ROBOT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
 
-class PresetError(ValueError):
+class PresetError(UserError, ValueError):
     """A preset cannot be saved or loaded; the message is one line for the user."""
 
 

@@ -1,9 +1,12 @@
-"""The one error type of robot import and build: a one-line message naming the element."""
+"""The one error type of robot import and build, a ``UserError`` (``app.core.errors``): a
+one-line message naming the element."""
 
 from __future__ import annotations
 
+from app.core.errors import UserError
 
-class RobotFolderError(ValueError):
+
+class RobotFolderError(UserError, ValueError):
     """A robot folder cannot be made or written; the message is one line for the user."""
 
 

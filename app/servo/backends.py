@@ -24,11 +24,12 @@ import numpy as np
 import serial
 import serial.tools.list_ports
 
+from app.core.errors import HardwareError
 from app.servo.calibration import JOINT_NAMES, ServoMap
 from app.servo.protocols import Protocol, Relax, Targets, get_protocol
 
 
-class BackendError(RuntimeError):
+class BackendError(HardwareError, RuntimeError):
     """A port that cannot be opened or used; the message is one line for the user."""
 
 

@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from app.core.errors import UserError
 from app.core.files import write_atomic
 from app.model.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, Robot
 from app.model.robot_library import user_files_dir
@@ -38,11 +39,11 @@ PWM_270_US_PER_RAD = 2000.0 / math.radians(270.0)
 LX16A_US_PER_RAD = 2000.0 / math.radians(240.0)
 
 
-class CalibrationError(ValueError):
+class CalibrationError(UserError, ValueError):
     """A servo map that cannot be read or is not valid; the message names the field."""
 
 
-class PlanRefusedError(ValueError):
+class PlanRefusedError(UserError, ValueError):
     """A plan or pose that must not reach the servos; names the frame, leg and joint (the
     full joint name, ``LF_knee``), each None when the refusal is not about one."""
 

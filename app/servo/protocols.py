@@ -37,13 +37,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from app.core.errors import UserError
+
 if typing.TYPE_CHECKING:
     from app.servo.calibration import ServoMap
 
 WIRE_BITS_PER_BYTE = 10  # 8N1: start bit, 8 data bits, stop bit
 
 
-class ProtocolError(ValueError):
+class ProtocolError(UserError, ValueError):
     """A value the protocol cannot carry (channel, pulse or time out of its range)."""
 
     def __init__(self, message: str, channel: int | None = None):

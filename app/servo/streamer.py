@@ -33,6 +33,7 @@ from enum import Enum
 import numpy as np
 import serial
 
+from app.core.errors import TrotterError
 from app.core.realtime import ask_for_realtime
 from app.servo.backends import Backend
 from app.servo.calibration import JOINT_NAMES, PlanRefusedError, PulseFrames
@@ -56,7 +57,7 @@ class StreamState(str, Enum):
     DONE = "done"
 
 
-class StreamError(RuntimeError):
+class StreamError(TrotterError, RuntimeError):
     """An operation the streamer cannot do now (not connected, already streaming)."""
 
 

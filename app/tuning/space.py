@@ -35,6 +35,7 @@ import annotated_types
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.core.errors import UserError
 from app.model.robot import Robot
 from app.planning.default_gait import DefaultGaitError, robot_default_gait
 from app.planning.gait import GaitParams
@@ -92,7 +93,7 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
 _UNIT_SUFFIXES = ("_rad_s", "_mps", "_m", "_s", "_rad", "_deg", "_kg", "_hz")
 
 
-class TuningError(ValueError):
+class TuningError(UserError, ValueError):
     """A tuning cannot be set up as asked; the message is one line for the user."""
 
 

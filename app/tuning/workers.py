@@ -25,6 +25,7 @@ from multiprocessing.process import BaseProcess
 
 import mujoco
 
+from app.core.errors import TrotterError
 from app.physics.job import process_context
 from app.tuning.evaluate import Candidate, EvaluateFn, Evaluation
 
@@ -32,11 +33,11 @@ _POLL_S = 0.1
 _REPORT_INTERVAL_S = 0.1
 
 
-class WorkerError(RuntimeError):
+class WorkerError(TrotterError, RuntimeError):
     """The evaluation gave no result: the process died, timed out, or the evaluation raised."""
 
 
-class EvaluationCancelledError(Exception):
+class EvaluationCancelledError(TrotterError):
     """The caller cancelled the evaluation (the tuning is stopping); the worker is killed."""
 
 

@@ -28,6 +28,8 @@ from websockets.asyncio.server import ServerConnection
 from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
 
+from app.core.errors import TrotterError
+
 ResponseLike = Response | None | Awaitable[Response | None]
 RequestHandler = Callable[[ServerConnection, Request], ResponseLike]
 
@@ -40,7 +42,7 @@ class RequestGuard(Protocol):
     ) -> Awaitable[Response | None]: ...
 
 
-class RequestGuardMissingError(RuntimeError):
+class RequestGuardMissingError(TrotterError, RuntimeError):
     """viser started its server without going through the hook (a viser upgrade moved it)."""
 
 

@@ -21,8 +21,10 @@ from typing import Any
 import viser
 from viser import _messages
 
+from app.core.errors import TrotterError
 
-class ValueResendUnsupportedError(RuntimeError):
+
+class ValueResendUnsupportedError(TrotterError, RuntimeError):
     """This viser keeps a GUI input's value or its message queue elsewhere."""
 
 
