@@ -73,6 +73,7 @@ nav:
       - File formats: file_formats.md
       - Conventions: conventions.md
       - Python API: python_api.md
+      - Errors: errors.md
   - Developer guide:
       - Layers: layers.md
       - Tests: testing.md
