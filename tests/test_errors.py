@@ -146,3 +146,26 @@ def test_a_rooted_error_is_caught_by_its_root_and_its_builtin_base() -> None:
         raise BackendError("/dev/ttyUSB0: cannot open")
     with pytest.raises(RuntimeError):
         raise BackendError("/dev/ttyUSB0: cannot open")
+
+
+@pytest.mark.parametrize(
+    ("robot_json", "message"),
+    [
+        (None, "unknown robot"),  # the library's RobotLibraryError
+        ('{"name": "bad", "urdf": "robot.urdf"}', "robot.urdf: cannot read the URDF"),  # model
+    ],
+)
+def test_robot_show_reports_a_library_user_error_in_one_line(
+    robot_json: str | None, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from app.cli import main
+
+    target = "no-such-robot"
+    if robot_json is not None:
+        (tmp_path / "robot.json").write_text(robot_json)
+        target = str(tmp_path)
+    assert main(["robot", "show", target]) == 2
+    out, err = capsys.readouterr()
+    assert not out
+    assert err.startswith("trotter robot: error: ") and message in err
+    assert err.count("\n") == 1 and "Traceback" not in err

@@ -14,8 +14,9 @@ import math
 from pathlib import Path
 
 from app.cli.common import Command, Parser, UserError
-from app.model.robot import JOINTS, LEGS, Robot, RobotModelError, load_robot
-from app.model.robot_library import RobotLibraryError, is_builtin, list_robots, resolve_robot
+from app.core import errors
+from app.model.robot import JOINTS, LEGS, Robot, load_robot
+from app.model.robot_library import is_builtin, list_robots, resolve_robot
 from app.model.servo_library import (
     DEFAULT_SERVO,
     ServoLibraryError,
@@ -326,7 +327,7 @@ def run_show(args: argparse.Namespace) -> int:
     try:
         folder = resolve_robot(args.robot)
         robot = load_robot(folder)
-    except (RobotLibraryError, RobotModelError) as exc:
+    except errors.UserError as exc:  # the library's: a bad name or robot folder
         raise UserError(str(exc)) from None
     if args.format == "json":
         from app.model.robot_library import robot_model_dict

@@ -25,10 +25,11 @@ import viser
 
 from app.access.ports import serial_port_refusal
 from app.access.settings import ApiSettings, remote_hardware_refusal
+from app.core.errors import HardwareError, UserError
 from app.model.robot import Robot
 from app.runtime.session import Session
 from app.servo.arduino_export import SKETCH_NAME, export_sketch
-from app.servo.backends import BackendError, list_ports
+from app.servo.backends import list_ports
 from app.servo.calibration import JOINT_NAMES, CalibrationError, PlanRefusedError
 from app.servo.controller import (
     BACKEND_KINDS,
@@ -50,7 +51,9 @@ NO_PORT = "(type a device or URL below)"
 SIM_GHOST_OFFSET_M = np.array([0.0, 0.4, 0.0])
 SIM_GHOST_COLOR = (1.0, 0.55, 0.1, 0.45)
 MAX_CYCLES = 1000
-USER_ERRORS = (PlanRefusedError, StreamError, BackendError, CalibrationError, ValueError)
+# A user mistake, a bare ValueError (a settings field), a refusal in the streamer's state or a
+# port that fails: each is one line in the panel.
+USER_ERRORS = (UserError, ValueError, StreamError, HardwareError)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from app.planning.presets import PresetError
+from app.core.errors import UserError
 from app.runtime.session import Session, SessionChange
 from app.tuning.space import TuningError
 from app.ui.panels.tune_setup import (
@@ -478,7 +478,7 @@ class TunePanel:
         name = str(self.controls.preset_name.value)
         try:
             path = save_best_preset(self.session, run, name, self._robot_key())
-        except (PresetError, TuningError, OSError) as exc:
+        except (UserError, OSError) as exc:
             self.controls.message.content = f"**Not saved:** {_one_line(exc)}"
             return
         if self._on_preset_saved is not None:
