@@ -26,11 +26,13 @@ from starlette.requests import Request
 from starlette.responses import Response
 from starlette.types import Message, Receive, Scope, Send
 
+from app.core.errors import TrotterError
+
 PROBE_BODY = b"trotter body probe"
 PROBE_TIMEOUT_S = 5.0
 
 
-class RequestBodyUnsupportedError(RuntimeError):
+class RequestBodyUnsupportedError(TrotterError, RuntimeError):
     """This Starlette does not hand a body set with ``keep_body`` on to the route."""
 
 

@@ -21,8 +21,10 @@ from typing import Any
 import viser
 from viser.extras import ViserUrdf
 
+from app.core.errors import TrotterError
 
-class ViserUrdfUnsupportedError(RuntimeError):
+
+class ViserUrdfUnsupportedError(TrotterError, RuntimeError):
     """This viser keeps what ``ViserUrdf`` drew elsewhere."""
 
 

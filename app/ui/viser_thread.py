@@ -25,11 +25,13 @@ from typing import Protocol, TypeVar
 
 import viser
 
+from app.core.errors import TrotterError
+
 SWITCH_INTERVAL_S = 0.0005
 LOOP_ANSWER_TIMEOUT_S = 5.0
 
 
-class ViserThreadNotFoundError(RuntimeError):
+class ViserThreadNotFoundError(TrotterError, RuntimeError):
     """viser did not start exactly one thread of its own running its event loop."""
 
 
