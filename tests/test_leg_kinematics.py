@@ -19,11 +19,11 @@ from app.model.kinematics import (
     leg_chain_points,
     leg_plane_height_m,
 )
+from app.model.knee_branch import stance_angles
 from app.model.robot import (
     JOINT_NAMES,
     LEGS,
     Robot,
-    _stance_angles,
     default_robot,
     load_robot,
     load_urdf,
@@ -370,14 +370,13 @@ def test_the_stance_anchor_is_under_the_shoulder_axis_at_the_upright_foots_y(rob
 
 @pytest.mark.parametrize("name", [*NAMES, "paper"])
 def test_the_stance_the_knee_branch_is_chosen_for_is_the_iks(robots, name):
-    # robot.py checks the stance against the limits with its own closed form (it sits below
-    # app.model.kinematics): the same angles as the IK's.
+    # app.model.knee_branch checks the stance against the limits with the IK's angles.
     robot = default_robot() if name == "paper" else robots[name]
     stance = robot.stance_anchor_m.copy()
     stance[:, 2] = -robot.default_body_height_m
     for sign in (1, -1):
         ik = inverse_kinematics(stance, robot, knee_sign=sign)
-        mine = _stance_angles(robot, sign * robot.knee_branch)
+        mine = stance_angles(robot, sign * robot.knee_branch)
         np.testing.assert_allclose(mine, ik.angles_rad, rtol=0, atol=1e-9)
 
 

@@ -23,7 +23,9 @@ from pydantic import ValidationError
 
 from app.core import signals
 from app.core.files import write_atomic
-from app.model.robot import DEFAULT_ROBOT_DIR, Robot, RobotModelError, load_robot
+from app.model.errors import RobotModelError
+from app.model.geometry import Robot
+from app.model.robot import DEFAULT_ROBOT_DIR, load_robot
 from app.model.robot_library import RobotLibraryError, resolve_robot
 from app.planning.default_gait import DefaultGaitError, robot_default_gait
 from app.planning.gait import GaitParams, GaitPlan, plan

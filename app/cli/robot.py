@@ -14,7 +14,9 @@ import math
 from pathlib import Path
 
 from app.cli.common import Command, Parser, UserError
-from app.model.robot import JOINTS, LEGS, Robot, RobotModelError, load_robot
+from app.model.errors import RobotModelError
+from app.model.geometry import JOINTS, LEGS, Robot
+from app.model.robot import load_robot
 from app.model.robot_library import RobotLibraryError, is_builtin, list_robots, resolve_robot
 from app.model.servo_library import (
     DEFAULT_SERVO,

@@ -185,7 +185,7 @@ def _serve(args: argparse.Namespace) -> int:
     # Only what serves the page, before it; the API (FastAPI) comes once it is announced, then
     # the robot's meshes (trimesh).
     from app.access.settings import ApiSettings
-    from app.model.robot import RobotModelError
+    from app.model.errors import RobotModelError
     from app.runtime.session import Session
     from app.ui.designer import Designer
 

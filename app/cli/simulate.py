@@ -139,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     if args.record is not None and args.record.suffix.lower() not in RECORD_FORMATS:
         raise UserError(f"--record {args.record}: use a .csv or .json file name")
     plan = feasible_plan_from_args(args)
-    from app.model.robot import RobotModelError
+    from app.model.errors import RobotModelError
     from app.physics.run import PhysicsUnstableError, simulate
 
     simulated_s = settings.settle_s + settings.cycles * plan.params.period_s

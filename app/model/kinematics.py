@@ -49,7 +49,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from app.model.robot import LEG_SIGN_Y, Robot
+from app.model.geometry import LEG_SIGN_Y, Robot
 
 # A joint may sit this far beyond its URDF limit before it counts as a violation (rad): the
 # plan is exact to float precision, so this only absorbs round-off.

@@ -21,10 +21,11 @@ from typing import Any
 import numpy as np
 
 from app.core.paths import user_robots_dir
-from app.model.robot import ASSETS_DIR, Robot
+from app.model.geometry import Robot
+from app.model.robot import ASSETS_DIR
+from app.model.robot_files import ROBOT_FILE
 
 BUILTIN_ROBOTS_DIR = ASSETS_DIR / "robots"
-ROBOT_FILE = "robot.json"
 
 
 class RobotLibraryError(ValueError):

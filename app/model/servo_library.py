@@ -15,7 +15,8 @@ from functools import cache
 from pathlib import Path
 from typing import Literal
 
-from app.model.robot import ASSETS_DIR, ServoSpec
+from app.model.geometry import ServoSpec
+from app.model.robot import ASSETS_DIR
 
 SERVO_LIBRARY_PATH = ASSETS_DIR / "servos.json"
 SERVO_LIBRARY_FORMAT = "trotter-servo-library/1"

@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from app.model.robot import JOINTS, LEGS
+from app.model.geometry import JOINTS, LEGS
 
 # The body frame's origin below this share of the planned body height is a fall.
 FALL_HEIGHT_SHARE = 0.5

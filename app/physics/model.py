@@ -37,7 +37,9 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from app.model.robot import LEGS, Robot, RobotModelError, load_urdf
+from app.model.errors import RobotModelError
+from app.model.geometry import LEGS, Robot
+from app.model.urdf_loading import load_urdf
 from app.physics.metrics import quat_multiply
 from app.physics.mujoco_log import route_warnings
 from app.physics.settings import MassDistribution

@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from app.model.robot import JOINTS, LEGS, ServoSpec
+from app.model.geometry import JOINTS, LEGS, ServoSpec
 from app.physics.metrics import PhysicsMetrics, RunRecord, roll_pitch_yaw
 from app.physics.settings import SimulationSettings
 from app.planning.gait import GaitParams, GaitPlan

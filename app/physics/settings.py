@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from app.model.robot import ServoSpec
+from app.model.geometry import ServoSpec
 from app.physics.playback import Interpolation
 
 

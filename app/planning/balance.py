@@ -59,8 +59,10 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from app.model.robot import JOINTS, LEGS, Robot, RobotModelError, load_joint_tree, load_urdf
+from app.model.errors import RobotModelError
+from app.model.geometry import JOINTS, LEGS, Robot
 from app.model.urdf_joints import UrdfJoint
+from app.model.urdf_loading import load_joint_tree, load_urdf
 from app.planning import body_path
 
 # Half the blend window around each support-line switch, as a fraction of the period (minimum;

@@ -34,7 +34,8 @@ from collections.abc import Callable
 import numpy as np
 from pydantic import ValidationError
 
-from app.model.robot import STANCE_EXTENSION, Robot, RobotModelError
+from app.model.errors import RobotModelError
+from app.model.geometry import STANCE_EXTENSION, Robot
 from app.planning.gait import GaitParams, plan
 
 MARGIN = 0.7  # of the feasible maximum stride and swing height

@@ -42,8 +42,8 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from app.model.geometry import JOINTS, LEGS, Robot
 from app.model.kinematics import IKStatus, inverse_kinematics
-from app.model.robot import JOINTS, LEGS, Robot
 from app.planning import body_path
 from app.planning.gait import GaitParams, Problem, ProblemKind, _located, plan, support_gaps
 

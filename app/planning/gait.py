@@ -46,8 +46,9 @@ from pydantic import (
     model_validator,
 )
 
+from app.model.geometry import JOINTS, LEGS, Robot
 from app.model.kinematics import IKStatus, inverse_kinematics
-from app.model.robot import JOINTS, LEGS, Robot, default_robot
+from app.model.robot import default_robot
 from app.planning import body_path
 from app.planning.balance import SupportSchedule, SwayProfile, robot_mass_model, sway_profile
 from app.planning.gait_library import GAITS, GaitName, gait_of

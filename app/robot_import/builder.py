@@ -20,11 +20,12 @@ from dataclasses import dataclass, fields, replace
 
 import trimesh
 
-from app.model.robot import JOINTS, LEGS
+from app.model.geometry import JOINTS, LEGS
+from app.model.robot_files import ROBOT_FILE
 from app.model.servo_library import DEFAULT_SERVO, ServoLibraryError, ServoModel, servo_model
 from app.robot_import.dimensions import DIMENSION_RANGES_M
 from app.robot_import.errors import RobotBuildError
-from app.robot_import.folder import ROBOT_FILE, RobotFolder, json_text
+from app.robot_import.folder import RobotFolder, json_text
 from app.robot_import.names import check_robot_name
 from app.robot_import.paper_layout import (
     LinkInertial,

@@ -14,10 +14,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from app.core.paths import user_robots_dir
-from app.model.robot import Robot, RobotModelError, load_robot
+from app.model.errors import RobotModelError
+from app.model.geometry import Robot
+from app.model.robot import load_robot
+from app.model.robot_files import ROBOT_FILE
 from app.planning.default_gait import DefaultGaitError, default_gait_fields, derive_default_gait
 from app.robot_import.errors import RobotFolderError, RobotNameTakenError
-from app.robot_import.folder import ROBOT_FILE, RobotFolder, json_text
+from app.robot_import.folder import RobotFolder, json_text
 from app.robot_import.names import check_robot_name
 
 

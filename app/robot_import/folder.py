@@ -17,10 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
 from app.core.paths import user_robots_dir
+from app.model.robot_files import ROBOT_FILE
 from app.robot_import.errors import RobotFolderError, RobotNameTakenError
 from app.robot_import.names import check_robot_name
-
-ROBOT_FILE = "robot.json"
 
 
 def json_text(document: object) -> str:

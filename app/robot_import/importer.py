@@ -20,12 +20,13 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
-from app.model.robot import JOINTS, LEGS
+from app.model.geometry import JOINTS, LEGS
+from app.model.robot_files import ROBOT_FILE
 from app.model.servo_library import DEFAULT_SERVO, ServoLibraryError, ServoModel, servo_model
 from app.robot_import.context import ImportContext
 from app.robot_import.errors import RobotImportError, one_line
 from app.robot_import.feet import find_foot
-from app.robot_import.folder import ROBOT_FILE, RobotFolder, json_text
+from app.robot_import.folder import RobotFolder, json_text
 from app.robot_import.legs import LegLabels, base_rotation, find_chains, label_legs
 from app.robot_import.masses import check_masses
 from app.robot_import.mesh_paths import MeshResolver

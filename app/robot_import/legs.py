@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.model.robot import JOINTS, LEGS
+from app.model.geometry import JOINTS, LEGS
 from app.robot_import.errors import RobotImportError
 from app.robot_import.names import FRONT, HIND, LEFT, RIGHT, leg_label
 from app.robot_import.urdf_tree import Joint, UrdfTree

@@ -6,8 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from app.model.robot_files import ROBOT_FILE
 from app.robot_import.feet import FootPoint
-from app.robot_import.folder import ROBOT_FILE, RobotFolder
+from app.robot_import.folder import RobotFolder
 
 URDF_FILE = "robot.urdf"
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from app.model.robot import JOINTS, LEGS
+from app.model.geometry import JOINTS, LEGS
 from app.model.servo_library import ServoModel
 
 SERVO_MAP_FILE = "servo_map.json"

@@ -33,7 +33,7 @@ from collections.abc import Callable
 import numpy as np
 from pydantic import BaseModel, Field
 
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.planning.drive_planner import (
     DriveCommand,
     DriveFrame,

@@ -25,7 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from app.model.robot import Robot, default_robot
+from app.model.geometry import Robot
+from app.model.robot import default_robot
 from app.planning.default_gait import DefaultGaitError, robot_default_gait
 from app.planning.gait import GaitParams, GaitPlan, plan
 from app.runtime.drive_session import DriveSession

@@ -25,7 +25,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from app.core.files import write_atomic
-from app.model.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, Robot
+from app.model.geometry import JOINTS, LEGS, Robot
+from app.model.robot import DEFAULT_ROBOT_DIR
 from app.model.robot_library import user_files_dir
 from app.planning.gait import GaitPlan
 

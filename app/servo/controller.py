@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from app.model.robot import DEFAULT_ROBOT_DIR, Robot, default_robot, load_robot
+from app.model.geometry import Robot
+from app.model.robot import DEFAULT_ROBOT_DIR, default_robot, load_robot
 from app.planning.gait import GaitPlan
 from app.servo.backends import Backend, BackendError, SerialBackend, SimBackend, SimPose
 from app.servo.calibration import (

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.model.geometry import Robot
 from app.model.kinematics import inverse_kinematics
-from app.model.robot import Robot, default_robot
+from app.model.robot import default_robot
 from app.planning.default_gait import DefaultGaitError, robot_default_gait
 
 

@@ -25,8 +25,8 @@ from functools import cached_property
 
 import numpy as np
 
+from app.model.geometry import JOINTS, LEGS, Robot
 from app.model.kinematics import forward_kinematics
-from app.model.robot import JOINTS, LEGS, Robot
 from app.model.servo_library import ServoModel, servo_library
 from app.planning.balance import robot_mass_model
 from app.servo.poses import stand_pose

@@ -27,7 +27,7 @@ from typing import Literal
 
 from pydantic import ValidationError
 
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.physics.run import simulate
 from app.physics.settings import SimulationSettings
 from app.planning.gait import GaitParams, plan

@@ -35,7 +35,7 @@ import annotated_types
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.planning.default_gait import DefaultGaitError, robot_default_gait
 from app.planning.gait import GaitParams
 

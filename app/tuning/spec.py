@@ -14,7 +14,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.physics.playback import Interpolation
 from app.physics.settings import SimulationSettings
 from app.planning.gait import GaitParams

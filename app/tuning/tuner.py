@@ -30,7 +30,7 @@ from typing import Any
 import optuna
 from optuna.trial import Trial, TrialState
 
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.planning.gait import GaitParams
 from app.tuning.evaluate import Candidate, EvaluateFn, Evaluation, candidate_params, evaluate_gait
 from app.tuning.score import world_score

@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 
 import viser
 
-from app.model.robot import LEGS, Robot
+from app.model.geometry import LEGS, Robot
 from app.planning.default_gait import MARGIN, DefaultGaitError, body_height_at, robot_default_gait
 from app.planning.gait import GaitParams
 from app.planning.gait_library import GAIT_NAMES

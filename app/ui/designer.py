@@ -29,7 +29,7 @@ from pydantic import ValidationError
 
 from app.access.settings import ApiSettings
 from app.core.realtime import HOW_TO_GRANT, REALTIME_PRIORITY, ask_for_realtime
-from app.model.robot import LEGS, Robot
+from app.model.geometry import LEGS, Robot
 from app.planning.gait import GaitParams, GaitPlan, pose_at
 from app.planning.presets import PresetError, list_presets, load_preset, save_preset
 from app.runtime.session import Session, SessionChange, start_gait

@@ -18,7 +18,8 @@ import viser
 import viser.transforms as tf
 from viser.extras import ViserUrdf
 
-from app.model.robot import LEGS, Robot, RobotModelError
+from app.model.errors import RobotModelError
+from app.model.geometry import LEGS, Robot
 from app.ui.frame_poses import send_orientations
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from app.model.robot import JOINTS, LEGS, Robot
+from app.model.geometry import JOINTS, LEGS, Robot
 from app.planning.gait import GaitParams, pose_at
 
 CHART_SAMPLES = 120

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
-from app.model.robot import LEGS, Robot
+from app.model.geometry import LEGS, Robot
 from app.planning.body_path import body_pose
 from app.planning.gait import GaitParams, pose_at
 from app.ui.frame_poses import send_orientations, send_positions

@@ -22,7 +22,8 @@ from fastapi import APIRouter, Depends, HTTPException, status
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.deps import CHANGE_RESPONSES, SessionDep, error, require_token
-from app.model.robot import RobotModelError, load_robot
+from app.model.errors import RobotModelError
+from app.model.robot import load_robot
 from app.model.robot_library import list_robots, robot_model_dict
 from app.model.servo_library import DEFAULT_SERVO
 from app.servo.calibration import CalibrationError

@@ -24,7 +24,7 @@ import viser
 import viser.uplot as uplot
 from pydantic import ValidationError
 
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.physics import PhysicsResult, SimulationJob, SimulationSettings, start_simulation
 from app.physics.job import warm_up
 from app.physics.playback import Interpolation

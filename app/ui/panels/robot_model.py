@@ -22,7 +22,9 @@ from pathlib import Path, PurePosixPath
 import viser
 import yourdfpy
 
-from app.model.robot import JOINTS, Robot, RobotModelError, load_robot
+from app.model.errors import RobotModelError
+from app.model.geometry import JOINTS, Robot
+from app.model.robot import load_robot
 from app.model.robot_library import RobotLibraryError, list_robots, resolve_robot
 from app.model.servo_library import DEFAULT_SERVO, servo_library
 from app.robot_import import RobotFolder, RobotFolderError

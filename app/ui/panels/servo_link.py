@@ -25,7 +25,7 @@ import viser
 
 from app.access.ports import serial_port_refusal
 from app.access.settings import ApiSettings, remote_hardware_refusal
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.runtime.session import Session
 from app.servo.arduino_export import SKETCH_NAME, export_sketch
 from app.servo.backends import BackendError, list_ports

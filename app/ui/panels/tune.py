@@ -63,7 +63,7 @@ from app.ui.panels.tune_view import (
 if TYPE_CHECKING:  # viser does not re-export the type its add_progress_bar returns
     from viser._gui_handles import GuiProgressBarHandle
 
-    from app.model.robot import Robot
+    from app.model.geometry import Robot
     from app.physics.result import PhysicsResult
     from app.planning.gait import GaitParams
     from app.tuning.study import TrialRecord

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.planning.gait import GaitParams
 from app.planning.presets import PresetError, list_presets, save_preset
 from app.tuning.space import (
