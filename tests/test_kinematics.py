@@ -294,7 +294,7 @@ def test_status_labels():
     assert {s.label for s in IKStatus} == {
         "ok",
         "out of reach",
-        "inside the inner limit",
+        "too close to the hip (inside the inner limit)",
         "beyond a joint limit",
     }
 

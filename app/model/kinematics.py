@@ -66,12 +66,21 @@ class IKStatus(IntEnum):
 
     @property
     def label(self) -> str:
-        return {
-            IKStatus.OK: "ok",
-            IKStatus.OUT_OF_REACH: "out of reach",
-            IKStatus.INSIDE_INNER_LIMIT: "inside the inner limit",
-            IKStatus.JOINT_LIMIT: "beyond a joint limit",
-        }[self]
+        return ik_status_text(self)
+
+
+_STATUS_TEXT = {
+    IKStatus.OK: "ok",
+    IKStatus.OUT_OF_REACH: "out of reach",
+    IKStatus.INSIDE_INNER_LIMIT: "too close to the hip (inside the inner limit)",
+    IKStatus.JOINT_LIMIT: "beyond a joint limit",
+}
+
+
+def ik_status_text(status: int) -> str:
+    """What an IK status says about a foot target, worded once for every message: "out of
+    reach", "too close to the hip (inside the inner limit)", "beyond a joint limit" (or "ok")."""
+    return _STATUS_TEXT[IKStatus(int(status))]
 
 
 @dataclass(frozen=True)

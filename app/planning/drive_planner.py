@@ -43,7 +43,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from app.model.geometry import JOINTS, LEGS, Robot
-from app.model.kinematics import IKStatus, inverse_kinematics
+from app.model.kinematics import IKStatus, ik_status_text, inverse_kinematics
 from app.planning import body_path
 from app.planning.gait import GaitParams, Problem, ProblemKind, _located, plan, support_gaps
 
@@ -215,14 +215,6 @@ class _State:
     feet_body: np.ndarray  # (4, 3)
     ik_status: np.ndarray  # (4,) IKStatus of each leg
     beyond_limit: np.ndarray  # (4, 3)
-
-
-def ik_problem_text(status: int) -> str:
-    return {
-        IKStatus.OUT_OF_REACH: "out of reach",
-        IKStatus.INSIDE_INNER_LIMIT: "inside the inner limit",
-        IKStatus.JOINT_LIMIT: "past a joint limit",
-    }.get(IKStatus(int(status)), "out of reach")
 
 
 def _problem_kind(status: int) -> ProblemKind:
@@ -659,7 +651,7 @@ class OnlinePlanner:
             if ik.status[row, leg] == IKStatus.JOINT_LIMIT and beyond.any():
                 joint = int(np.argmax(beyond))
             detail = (
-                f"held, this command takes the foot {ik_problem_text(ik.status[row, leg])} "
+                f"held, this command takes the foot {ik_status_text(ik.status[row, leg])} "
                 f"{max(times[row, leg], 0.0):.2f} s ahead"
             )
             return _located(
@@ -687,11 +679,7 @@ class OnlinePlanner:
             kind: ProblemKind = (
                 "out_of_reach" if status[leg] == IKStatus.OUT_OF_REACH else "inside_inner_limit"
             )
-            detail = (
-                "the foot target is out of reach"
-                if kind == "out_of_reach"
-                else "the foot target is too close to the hip (inside the inner limit)"
-            )
+            detail = f"the foot target is {ik_status_text(status[leg])}"
             return _located(kind, frame, t, leg, None, detail)
         angles = state.angles
         lower, upper = self.robot.joint_lower_rad, self.robot.joint_upper_rad

@@ -47,7 +47,7 @@ from pydantic import (
 )
 
 from app.model.geometry import JOINTS, LEGS, Robot
-from app.model.kinematics import IKStatus, inverse_kinematics
+from app.model.kinematics import IKStatus, ik_status_text, inverse_kinematics
 from app.model.robot import default_robot
 from app.planning import body_path
 from app.planning.balance import SupportSchedule, SwayProfile, robot_mass_model, sway_profile
@@ -529,12 +529,13 @@ def _located(
     )
 
 
+_REACH_KINDS: dict[int, ProblemKind] = {
+    IKStatus.OUT_OF_REACH: "out_of_reach",
+    IKStatus.INSIDE_INNER_LIMIT: "inside_inner_limit",
+}
 _REACH_PROBLEMS: dict[int, tuple[ProblemKind, str]] = {
-    IKStatus.OUT_OF_REACH: ("out_of_reach", "the foot target is out of reach"),
-    IKStatus.INSIDE_INNER_LIMIT: (
-        "inside_inner_limit",
-        "the foot target is too close to the hip (inside the inner limit)",
-    ),
+    status: (kind, f"the foot target is {ik_status_text(status)}")
+    for status, kind in _REACH_KINDS.items()
 }
 
 
