@@ -1,7 +1,7 @@
-"""Body sway (app/planning/balance.py): the centre of mass from the URDF's link masses (checked
-against MuJoCo's), the CoM (or the cart-table ZMP) on the support line at every two-leg instant, a
-continuous body path and velocity, sway 0 bit for bit the paper, and feasibility that follows the
-swayed body."""
+"""Body sway (app/planning/sway.py, app/model/mass.py): the centre of mass from the URDF's link
+masses (checked against MuJoCo's), the CoM (or the cart-table ZMP) on the support line at every
+two-leg instant, a continuous body path and velocity, sway 0 bit for bit the paper, and
+feasibility that follows the swayed body."""
 
 from __future__ import annotations
 
@@ -16,18 +16,18 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from app.model.kinematics import inverse_kinematics
+from app.model.mass import robot_mass_model
 from app.model.robot import LEGS, default_robot, load_robot, load_urdf
 from app.physics import build_model
-from app.planning.balance import (
+from app.planning.body_path import rotate
+from app.planning.gait import GaitParams, ProblemKind, plan, pose_at
+from app.planning.sway import (
     CYCLE_SAMPLES,
     GRAVITY_MPS2,
     SupportSchedule,
-    robot_mass_model,
     smootherstep,
     support_lines,
 )
-from app.planning.body_path import rotate
-from app.planning.gait import GaitParams, ProblemKind, plan, pose_at
 from tests.test_gait_general import sensible_gait
 from tests.urdf_factory import SYNTHETIC_ROBOTS, write_robot
 
@@ -327,7 +327,7 @@ def test_preview_and_keyframes_agree(robot):
 
 def test_the_profile_is_solved_densely_enough_for_the_blend():
     # At least a dozen solved instants across each blend window.
-    from app.planning.balance import BLEND_HALF_WINDOW
+    from app.planning.sway import BLEND_HALF_WINDOW
 
     assert 2 * BLEND_HALF_WINDOW * CYCLE_SAMPLES >= 12
 
@@ -429,7 +429,7 @@ def test_a_swayed_plan_imports_none_of_the_heavy_libraries():
 
 
 def test_the_lxml_masses_are_yourdfpys(robot):
-    from app.planning.balance import read_link_masses
+    from app.model.mass import read_link_masses
 
     ours = read_link_masses(robot.urdf_path)
     urdf = load_urdf(robot.urdf_path)

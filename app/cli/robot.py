@@ -101,7 +101,7 @@ def robot_summary(robot: Robot, folder: Path) -> list[str]:
 
 def mass_lines(robot: Robot, folder: Path) -> list[str]:
     """The robot's total mass (its URDF's links), and what an import estimated of it."""
-    from app.planning.balance import robot_mass_model
+    from app.model.mass import robot_mass_model
 
     total = robot_mass_model(robot).total_mass_kg
     line = f"  mass: {total:.3f} kg"

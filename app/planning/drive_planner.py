@@ -29,7 +29,7 @@ is infeasible anyway is clipped to the nearest feasible ramp, then toward rest. 
 ``DriveFrame.clipped`` says why; when no command gives a feasible keyframe, ``step`` raises
 ``DriveRefusedError`` naming the frame, leg and joint, and nothing is produced.
 
-The body sway of ``app.planning.balance`` is not applied while driving (``sway`` is taken as 0).
+The body sway of ``app.planning.sway`` is not applied while driving (``sway`` is taken as 0).
 """
 
 from __future__ import annotations

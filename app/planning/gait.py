@@ -16,7 +16,7 @@ velocity command (forward and lateral stride, yaw rate) and the gaits of
 - Joint angles: the IK of equations (5)-(7) (``app.model.kinematics``; for a robot without
   the paper's layout its general closed form), in the URDF's own zero and sign.
 - Keyframes (section 5): one cycle sampled at N keyframes, sent every T / N seconds.
-- Body sway (``app.planning.balance``, off by default): ``sway`` > 0 adds a horizontal body
+- Body sway (``app.planning.sway``, off by default): ``sway`` > 0 adds a horizontal body
   offset to 4.2's constant-velocity body that keeps the robot's balance point (its zero-moment
   point, or with ``sway_zmp`` = 0 its centre of mass) over the support diagonal; the feet stay where
   4.1 and 4.2 put them in the world. ``sway`` = 0 is the paper exactly.
@@ -48,10 +48,11 @@ from pydantic import (
 
 from app.model.geometry import JOINTS, LEGS, Robot
 from app.model.kinematics import IKStatus, ik_status_text, inverse_kinematics
+from app.model.mass import robot_mass_model
 from app.model.robot import default_robot
 from app.planning import body_path
-from app.planning.balance import SupportSchedule, SwayProfile, robot_mass_model, sway_profile
 from app.planning.gait_library import GAITS, GaitName, gait_of
+from app.planning.sway import SupportSchedule, SwayProfile, sway_profile
 
 TROT_PHASES: tuple[float, float, float, float] = GAITS["trot"].phase_offsets
 DIAGONAL_PAIRS: tuple[tuple[str, str], ...] = (("LF", "RH"), ("RF", "LH"))
@@ -265,7 +266,7 @@ def foot_and_body_world(
     The world frame starts at the body's ground projection at t = 0, x forward, z up. The body
     heading is ``body_yaw_world``; the arc and foot placement are ``app.planning.body_path``. Each
     foot steps about its ``Robot.stance_anchor_m`` (for the paper's robot, its hip). With ``sway`` >
-    0 the body also moves sideways and fore-aft (``app.planning.balance``); the feet do not.
+    0 the body also moves sideways and fore-aft (``app.planning.sway``); the feet do not.
     """
     body, feet, contact = _paper_body_and_feet(params, robot, times_s)
     if params.sway > 0.0:

@@ -4,7 +4,7 @@ The stand pose is ``app.servo.poses.stand_pose``: every foot below its stance an
 robot's stand height (its default gait's body height, ``app.planning.default_gait``; a robot that
 cannot reach it: its own ``default_body_height_m``), the body level, all four feet down. The ground
 pushes each foot straight up; together the four forces carry the whole weight M·g and balance it
-about the centre of mass (``app.planning.balance``'s mass model, the legs posed): Σf = M·g, Σf·x =
+about the centre of mass (``app.model.mass``'s mass model, the legs posed): Σf = M·g, Σf·x =
 M·g·c_x and Σf·y = M·g·c_y. Four feet and three equations: the forces are the least-squares
 (minimum-norm) solution, the share of a symmetric robot being M·g/4 per foot. Each joint then
 holds
@@ -27,8 +27,8 @@ import numpy as np
 
 from app.model.geometry import JOINTS, LEGS, Robot
 from app.model.kinematics import forward_kinematics
+from app.model.mass import robot_mass_model
 from app.model.servo_library import ServoModel, servo_library
-from app.planning.balance import robot_mass_model
 from app.servo.poses import stand_pose
 
 GRAVITY_M_S2 = 9.80665
