@@ -1,7 +1,7 @@
 """Cold start (issue 14): what each command path imports, checked in a fresh interpreter, so a
 stray top-level import of a heavy library cannot slow a command down unnoticed.
 
-Planning reads the URDF's joints with lxml (``app.model.urdf_joints``), not yourdfpy, which imports
+Planning reads the URDF with lxml (``app.model.urdf_tree``), not yourdfpy, which imports
 trimesh, scipy and networkx; the designer serves its page before it imports trimesh for the
 robot's meshes, and never imports MuJoCo (runs happen in a child process) or FastAPI itself.
 How long a start takes is measured in tests/bench/test_bench_startup.py, not here.

@@ -1,7 +1,12 @@
-"""The one error of the robot model: a URDF or ``robot.json`` that Trotter cannot plan for."""
+"""The robot model's error (a URDF or ``robot.json`` Trotter cannot plan for); one-line messages."""
 
 from __future__ import annotations
 
 
 class RobotModelError(ValueError):
     """The URDF or robot settings do not describe a robot Trotter can plan for."""
+
+
+def one_line(text: object) -> str:
+    """Collapse whitespace so a library's multi-line message stays one line."""
+    return " ".join(str(text).split())

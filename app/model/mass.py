@@ -18,12 +18,11 @@ from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
-from lxml import etree
 
 from app.model.errors import RobotModelError
 from app.model.geometry import JOINTS, LEGS, Robot
-from app.model.urdf_joints import UrdfJoint
-from app.model.urdf_loading import load_joint_tree, load_urdf
+from app.model.urdf_loading import load_urdf_tree
+from app.model.urdf_tree import Joint, UrdfTree
 
 
 def _rodrigues_basis(axes: np.ndarray) -> np.ndarray:
@@ -105,12 +104,12 @@ class LinkMass:
     com_m: np.ndarray  # (3,) the inertial origin's xyz
 
 
-def _joint_transform(joint: UrdfJoint) -> np.ndarray:
-    return np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
+def _joint_transform(joint: Joint) -> np.ndarray:
+    return np.asarray(joint.origin, dtype=float)
 
 
 def mass_model_from_urdf(
-    joints: Sequence[UrdfJoint],
+    joints: Sequence[Joint],
     link_masses: dict[str, LinkMass],
     joint_names: Sequence[Sequence[str]],
     base_link: str,
@@ -118,7 +117,7 @@ def mass_model_from_urdf(
 ) -> MassModel:
     """Lump the links' masses onto the leg segments of ``joint_names`` ((4, 3) URDF names).
 
-    ``joints`` is the URDF's joint tree (``app.model.urdf_joints``); joints outside the legs are
+    ``joints`` are the URDF's joints (``app.model.urdf_tree``); joints outside the legs are
     taken at 0; ``body_from_base`` (4, 4) places the base link in the body frame (identity: the base
     link's frame is the body frame).
     """
@@ -173,8 +172,7 @@ def mass_model_from_urdf(
         before = np.linalg.inv(to_body) if j == 0 else frame_in_root[i, j - 1]
         relative = np.linalg.solve(before, frame_in_root[i, j])
         offset[i, j], rotation[i, j] = relative[:3, 3], relative[:3, :3]
-        direction = np.asarray(joint.axis, dtype=float)
-        axis[i, j] = direction / np.linalg.norm(direction)
+        axis[i, j] = joint.axis  # a unit vector: the reader normalises a moving joint's axis
 
     total = 0.0
     body_moment = np.zeros(3)
@@ -206,49 +204,20 @@ def mass_model_from_urdf(
     )
 
 
-def _xyz(text: str | None, where: str) -> np.ndarray:
-    try:
-        values = np.array([float(v) for v in (text or "0 0 0").split()])
-    except ValueError:
-        values = np.empty(0)
-    if values.shape != (3,) or not np.isfinite(values).all():
-        raise RobotModelError(f"{where}: xyz {text!r} is not three numbers")
-    return values
+def link_masses(tree: UrdfTree) -> dict[str, LinkMass]:
+    """Every link's ``<inertial>`` mass and the xyz of its origin (a link without one is left
+    out; a missing ``<mass>`` is 0)."""
+    return {
+        name: LinkMass(link.inertial.mass_kg, link.inertial.origin[:3, 3].copy())
+        for name, link in tree.links.items()
+        if link.inertial is not None
+    }
 
 
 def read_link_masses(urdf_path: Path) -> dict[str, LinkMass]:
-    """Every link's ``<inertial>`` mass and origin, read with lxml (no yourdfpy: planning stays
-    light); a file lxml cannot parse goes to yourdfpy, which recovers what it can."""
-    try:
-        root = etree.parse(str(urdf_path)).getroot()
-    except etree.XMLSyntaxError:
-        urdf = load_urdf(urdf_path)
-        return {
-            link.name: LinkMass(
-                float(link.inertial.mass or 0.0),
-                np.zeros(3)
-                if link.inertial.origin is None
-                else np.asarray(link.inertial.origin, dtype=float)[:3, 3],
-            )
-            for link in urdf.robot.links
-            if link.inertial is not None
-        }
-    except OSError as exc:
-        raise RobotModelError(f"{urdf_path.name}: cannot read the URDF ({exc})") from exc
-    masses = {}
-    for link in root.findall("link"):
-        inertial = link.find("inertial")
-        if inertial is None or inertial.find("mass") is None:
-            continue
-        name = link.get("name", "")
-        try:
-            mass = float(inertial.find("mass").get("value", "0"))
-        except ValueError:
-            raise RobotModelError(f"link {name}: the <mass> value is not a number") from None
-        origin = inertial.find("origin")
-        com = _xyz(None if origin is None else origin.get("xyz"), f"link {name} <inertial>")
-        masses[name] = LinkMass(mass, com)
-    return masses
+    """Every link's ``<inertial>`` mass and origin, read without yourdfpy (planning stays light;
+    ``app.model.urdf_loading.load_urdf_tree``)."""
+    return link_masses(load_urdf_tree(urdf_path))
 
 
 @lru_cache(maxsize=16)
@@ -261,9 +230,10 @@ def _cached_mass_model(
 ) -> MassModel:
     body_from_base = np.eye(4)
     body_from_base[:3, :3] = np.reshape(base_rotation, (3, 3))
+    tree = load_urdf_tree(urdf_path)
     return mass_model_from_urdf(
-        load_joint_tree(urdf_path).joints,
-        read_link_masses(urdf_path),
+        tuple(tree.joints.values()),
+        link_masses(tree),
         joint_names,
         base_link,
         body_from_base,

@@ -19,7 +19,7 @@ import numpy as np
 from app.model.errors import RobotModelError
 from app.model.geometry import JOINTS, LEG_SIGN_X, LEG_SIGN_Y, LEGS, LegGeometry, PaperLayout
 from app.model.settings_json import FORWARD_ROTATIONS, RobotSettings
-from app.model.urdf_joints import JointTree, UrdfJoint
+from app.model.urdf_tree import Joint, UrdfTree
 
 _TOL_M = 1e-9
 # Joint axes this close (rad) to the ideal directions are taken as ideal: URDFs in the wild write
@@ -30,26 +30,27 @@ AXIS_TOLERANCE_RAD = 1e-3
 _MIN_LINK_M = 1e-6
 
 
-def _origin(joint: UrdfJoint) -> np.ndarray:
-    return np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
+def _origin(joint: Joint) -> np.ndarray:
+    return np.asarray(joint.origin, dtype=float)
 
 
-def _unit_axis(joint: UrdfJoint) -> np.ndarray:
+def _unit_axis(joint: Joint) -> np.ndarray:
+    """The joint's axis, a unit vector (the reader makes a moving joint's one, refuses zero)."""
     axis = np.asarray(joint.axis, dtype=float)
     norm = float(np.linalg.norm(axis))
     if not (norm > 1e-9 and np.isfinite(norm)):
         raise RobotModelError(f"joint {joint.name}: axis {axis.tolist()} has no direction")
-    return axis / norm
+    return axis
 
 
-def _revolute_limits(joint: UrdfJoint) -> tuple[float, float]:
+def _revolute_limits(joint: Joint) -> tuple[float, float]:
     if joint.type != "revolute":
         raise RobotModelError(
             f"joint {joint.name}: type {joint.type!r} should be revolute (with limits)"
         )
-    if joint.limit is None or joint.limit.lower is None or joint.limit.upper is None:
+    if joint.lower is None or joint.upper is None:
         raise RobotModelError(f"joint {joint.name}: needs <limit lower=... upper=...>")
-    lower, upper = float(joint.limit.lower), float(joint.limit.upper)
+    lower, upper = float(joint.lower), float(joint.upper)
     if not lower < upper:
         raise RobotModelError(f"joint {joint.name}: limit lower {lower} is not below upper {upper}")
     if upper - lower > 2.0 * math.pi + 1e-9:
@@ -77,11 +78,11 @@ class _LegReading:
     upper_rad: tuple[float, float, float]
 
 
-def _path_down(urdf: JointTree, top: str | None, bottom: str) -> list[UrdfJoint] | None:
+def _path_down(urdf: UrdfTree, top: str | None, bottom: str) -> list[Joint] | None:
     """The joints from link ``top`` down to link ``bottom`` in that order; None if ``bottom`` is
     not below ``top``."""
-    parent_joint = {joint.child: joint for joint in urdf.joints}
-    chain: list[UrdfJoint] = []
+    parent_joint = urdf.parent_joint
+    chain: list[Joint] = []
     link = bottom
     while link != top:
         joint = parent_joint.get(link)
@@ -93,9 +94,9 @@ def _path_down(urdf: JointTree, top: str | None, bottom: str) -> list[UrdfJoint]
     return chain
 
 
-def _leg_chain(urdf: JointTree, base_link: str, foot_link: str, leg: str) -> list[UrdfJoint]:
+def _leg_chain(urdf: UrdfTree, base_link: str, foot_link: str, leg: str) -> list[Joint]:
     """The joints from ``base_link`` down to the foot link, in that order."""
-    if foot_link not in urdf.link_names:
+    if foot_link not in urdf.links:
         raise RobotModelError(
             f"link {foot_link}: missing from the URDF (robot.json feet.{leg}.link names the foot)"
         )
@@ -106,7 +107,7 @@ def _leg_chain(urdf: JointTree, base_link: str, foot_link: str, leg: str) -> lis
 
 
 def _read_leg(
-    urdf: JointTree,
+    urdf: UrdfTree,
     settings: RobotSettings,
     base_link: str,
     rotation: np.ndarray,
@@ -116,7 +117,7 @@ def _read_leg(
     names = settings.joint_map[3 * leg_index : 3 * leg_index + 3]
     joints = []
     for name in names:
-        joint = urdf.joint_map.get(name)
+        joint = urdf.joints.get(name)
         if joint is None:
             raise RobotModelError(f"joint {name}: missing from the URDF")
         joints.append(joint)
@@ -280,12 +281,12 @@ def _paper_layout(
     return PaperLayout(*(float(v) for v in values[0]))
 
 
-def geometry_from_urdf(urdf: JointTree, settings: RobotSettings | None = None) -> dict:
+def geometry_from_urdf(urdf: UrdfTree, settings: RobotSettings | None = None) -> dict:
     """Read every leg from the URDF, check it fits Trotter's leg, and give the ``Robot`` fields
     that come from the URDF (all but name, path, servo and knee branch)."""
     settings = settings or RobotSettings()
-    base_link = settings.base_link or urdf.base_link
-    if base_link not in urdf.link_names:
+    base_link = settings.base_link or urdf.root
+    if base_link not in urdf.links:
         raise RobotModelError(f"link {base_link}: the base link is missing from the URDF")
     rotation = FORWARD_ROTATIONS[settings.forward]
 
@@ -303,7 +304,7 @@ def geometry_from_urdf(urdf: JointTree, settings: RobotSettings | None = None) -
     _check_sides(legs, settings.joint_map)
 
     leg_joints = set(settings.joint_map)
-    for joint in urdf.joints:
+    for joint in urdf.joints.values():
         if joint.type != "fixed" and joint.name not in leg_joints:
             raise RobotModelError(
                 f"joint {joint.name}: moves but is not one of the 12 leg joints; Trotter drives "
@@ -312,7 +313,7 @@ def geometry_from_urdf(urdf: JointTree, settings: RobotSettings | None = None) -
 
     # The URDF's root in the body frame: the fixed chain from the root down to the base link.
     root_to_base = np.eye(4)
-    for joint in _path_down(urdf, urdf.base_link, base_link) or []:
+    for joint in _path_down(urdf, urdf.root, base_link) or []:
         if joint.type != "fixed":
             raise RobotModelError(
                 f"joint {joint.name}: moves between the URDF's root and the base link {base_link}"

@@ -1,23 +1,27 @@
-"""Reading a URDF file: its joint tree for planning (lxml alone, fast) or all of it (yourdfpy).
+"""Reading a URDF file: its checked tree for planning (lxml alone, fast) or all of it (yourdfpy).
 
-Planning needs only the joints (``load_joint_tree``); yourdfpy reads meshes, inertials and the
-scene graph for the physics model and the 3D view (``load_urdf``), and importing it takes seconds
-on a small machine, so it happens only there. Errors are one line (``RobotModelError``).
+Planning needs only the joints (``load_joint_tree``) and, for the body sway, the links' inertials
+(``load_urdf_tree``), both read with ``app.model.urdf_tree``, whose numbers are yourdfpy's to the
+last bit; yourdfpy reads meshes and the scene graph for the physics model and the 3D view
+(``load_urdf``), and importing it takes seconds on a small machine, so it happens only there.
+Links that no joint reaches stand as further roots, as yourdfpy reads them (the leg reading then
+names the joint that is missing). Errors are one line (``RobotModelError``).
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from app.model.errors import RobotModelError
-from app.model.urdf_joints import (
-    JointTree,
+from app.model.urdf_tree import (
     MalformedXmlError,
-    UrdfReadError,
-    joint_tree_of,
-    read_joint_tree,
+    UrdfTree,
+    UrdfTreeError,
+    parse_document,
+    tree_from_document,
 )
 
 if TYPE_CHECKING:
@@ -55,18 +59,42 @@ def load_urdf(urdf_path: Path) -> yourdfpy.URDF:
         logger.propagate = propagate
 
 
-def load_joint_tree(urdf_path: Path) -> JointTree:
+def load_joint_tree(urdf_path: Path) -> UrdfTree:
     """The URDF's joints and link names, all that planning needs, read without yourdfpy
-    (``app.model.urdf_joints``); a file that is not well-formed XML goes to yourdfpy, which reads
-    what can be recovered of it or says where it broke."""
+    (``app.model.urdf_tree``): a link planning never looks at cannot stop it."""
+    return _read(Path(urdf_path), link_contents=False)
+
+
+def load_urdf_tree(urdf_path: Path) -> UrdfTree:
+    """The URDF's checked tree with its links' inertials and shapes (for the mass model), read
+    without yourdfpy (``app.model.urdf_tree``)."""
+    return _read(Path(urdf_path), link_contents=True)
+
+
+def _read(urdf_path: Path, link_contents: bool) -> UrdfTree:
+    """A file that is not well-formed XML is read as yourdfpy reads it, from what lxml can
+    recover of it (all of it, links too); if that is no robot tree, the error names the XML
+    error."""
+    name = urdf_path.name
+
+    def refused(exc: Exception) -> RobotModelError:
+        detail = str(exc).removeprefix(f"{name}: ")
+        return RobotModelError(f"{name}: cannot read the URDF ({detail})")
+
+    if not os.path.isfile(urdf_path):
+        raise RobotModelError(f"{name}: cannot read the URDF ({urdf_path} is not a file)")
     try:
-        return read_joint_tree(urdf_path)
-    except MalformedXmlError:
-        pass
-    except Exception as exc:
-        raise RobotModelError(f"{urdf_path.name}: cannot read the URDF ({exc})") from exc
-    urdf = load_urdf(urdf_path)  # a RobotModelError naming the XML error if nothing is recovered
+        data = urdf_path.read_bytes()
+    except OSError as exc:
+        raise refused(exc) from exc
     try:
-        return joint_tree_of(urdf)
-    except UrdfReadError as exc:
-        raise RobotModelError(f"{urdf_path.name}: cannot read the URDF ({exc})") from exc
+        document = parse_document(data, name)
+        return tree_from_document(document, name, link_contents=link_contents, one_root=False)
+    except MalformedXmlError as malformed:
+        try:  # all of what is recovered must read, links too, as yourdfpy reads it
+            recovered = parse_document(data, name, recover=True)
+            return tree_from_document(recovered, name, link_contents=True, one_root=False)
+        except UrdfTreeError:
+            raise refused(malformed) from malformed
+    except UrdfTreeError as exc:
+        raise refused(exc) from exc

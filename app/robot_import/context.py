@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from app.model.urdf_tree import Geometry, UrdfTree
 from app.robot_import.feet import FootPoint
 from app.robot_import.geometry import (
     Shape,
@@ -22,7 +23,6 @@ from app.robot_import.geometry import (
 )
 from app.robot_import.legs import choose_base, link_poses
 from app.robot_import.mesh_paths import MeshResolver
-from app.robot_import.urdf_tree import Geometry, UrdfTree
 
 
 class ImportContext:

@@ -2,6 +2,16 @@
 
 from __future__ import annotations
 
+from app.model.errors import one_line
+
+__all__ = [
+    "RobotBuildError",
+    "RobotFolderError",
+    "RobotImportError",
+    "RobotNameTakenError",
+    "one_line",
+]
+
 
 class RobotFolderError(ValueError):
     """A robot folder cannot be made or written; the message is one line for the user."""
@@ -17,8 +27,3 @@ class RobotImportError(RobotFolderError):
 
 class RobotBuildError(RobotFolderError):
     """Robot dimensions, limits or masses that do not make a robot; names the value."""
-
-
-def one_line(text: object) -> str:
-    """Collapse whitespace so a library's multi-line message stays one line."""
-    return " ".join(str(text).split())

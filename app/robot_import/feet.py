@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from app.model.urdf_tree import Geometry, UrdfTree
 from app.robot_import.errors import RobotImportError
 from app.robot_import.names import words
-from app.robot_import.urdf_tree import Geometry, UrdfTree
 
 _FOOT_WORDS = {"foot", "toe", "tip", "contact", "paw", "feet", "end", "ee"}
 _DOWN = np.array([0.0, 0.0, -1.0])

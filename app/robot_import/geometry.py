@@ -79,7 +79,8 @@ def align_z(direction: np.ndarray) -> np.ndarray:
 
 
 def rpy_of(rotation: np.ndarray) -> tuple[float, float, float]:
-    """URDF roll, pitch, yaw of a rotation matrix (the inverse of ``urdf_tree.rpy_matrix``)."""
+    """URDF roll, pitch, yaw of a rotation matrix (the inverse of
+    ``app.model.urdf_tree.rpy_matrix``)."""
     R = np.asarray(rotation, dtype=float)
     pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
     if abs(R[2, 0]) < 1.0 - 1e-9:

@@ -1,6 +1,6 @@
 """Import a 12-servo quadruped URDF (or xacro) as a Trotter robot folder.
 
-``import_urdf`` reads the file (``source``, ``urdf_tree``), finds and labels the legs
+``import_urdf`` reads the file (``source``, ``urdf_read``), finds and labels the legs
 (``legs``), finds the feet (``feet``), checks masses and inertias (``masses``), resolves the
 meshes (``mesh_paths``, ``shape_edits``) and builds the folder contents: the URDF rewritten so
 every file it names is inside the folder, ``robot.json`` (base link, forward, joint map, feet,
@@ -23,6 +23,7 @@ import yourdfpy
 from app.model.geometry import JOINTS, LEGS
 from app.model.robot_files import ROBOT_FILE
 from app.model.servo_library import DEFAULT_SERVO, ServoLibraryError, ServoModel, servo_model
+from app.model.urdf_tree import UrdfTree
 from app.robot_import.context import ImportContext
 from app.robot_import.errors import RobotImportError, one_line
 from app.robot_import.feet import find_foot
@@ -37,7 +38,7 @@ from app.robot_import.servo_map import default_servo_maps
 from app.robot_import.shape_edits import add_contact_spheres, place_meshes
 from app.robot_import.source import read_urdf_source
 from app.robot_import.urdf_edit import make_revolute, serialize, set_inertial, set_joint_limits
-from app.robot_import.urdf_tree import UrdfTree, parse_document, tree_from_document
+from app.robot_import.urdf_read import read_tree, reread_tree
 
 REPORT_FILE = "import_report.json"
 
@@ -143,7 +144,7 @@ def _limit_continuous(
         "of its travel at the joint's zero"
         for name in sorted(limited)
     ]
-    return tree_from_document(tree.document, label), warnings, limited
+    return reread_tree(tree.document, label), warnings, limited
 
 
 def import_document(
@@ -162,7 +163,7 @@ def import_document(
     model = _model(servo)
     if joint_map is not None and not isinstance(joint_map, Mapping):
         raise RobotImportError("map: must be a JSON object of our joint name -> URDF joint")
-    tree = tree_from_document(parse_document(data, label), label)
+    tree = read_tree(data, label)
     tree, limit_warnings, limited = _limit_continuous(tree, model, label)
     folder_name = (
         check_robot_name(name) if name is not None else robot_name_from(tree.name or label)

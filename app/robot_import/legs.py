@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.model.geometry import JOINTS, LEGS
+from app.model.urdf_tree import Joint, UrdfTree
 from app.robot_import.errors import RobotImportError
 from app.robot_import.names import FRONT, HIND, LEFT, RIGHT, leg_label
-from app.robot_import.urdf_tree import Joint, UrdfTree
 
 FORWARDS = ("+x", "-x", "+y", "-y")
 _UP = np.array([0.0, 0.0, 1.0])

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from app.robot_import.urdf_tree import parse_document, tree_from_document
+from app.robot_import.urdf_read import read_tree
 
 DECK_SIZE_M = (0.10, 0.07, 0.012)  # controller board and battery on top of the body
 SERVO_SIZE_M = (0.040, 0.020, 0.038)  # a standard-size hobby servo
@@ -279,7 +279,7 @@ def paper_dimensions(urdf_path: Path | str) -> dict:
     """L1-L3 (m) of the LF leg and the base link's collision box, read from a paper-layout
     URDF: what ``paper_meshes`` needs to redraw it."""
     path = Path(urdf_path)
-    tree = tree_from_document(parse_document(path.read_bytes(), path.name), path.name)
+    tree = read_tree(path.read_bytes(), path.name)
     lengths = [-float(tree.joints[f"LF_{j}"].origin[2, 3]) for j in ("shoulder", "knee")]
     lengths.append(-float(tree.joints["LF_foot_joint"].origin[2, 3]))
     boxes = [c.size_m for c in tree.links["base_link"].collisions if c.kind == "box"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.model.urdf_tree import Geometry
 from app.robot_import.context import ImportContext
 from app.robot_import.urdf_edit import (
     add_foot_sphere,
@@ -17,7 +18,6 @@ from app.robot_import.urdf_edit import (
     replace_with_shape,
     set_mesh_filename,
 )
-from app.robot_import.urdf_tree import Geometry
 
 
 def place_meshes(ctx: ImportContext) -> None:

@@ -31,7 +31,7 @@ class FastViserUrdf(ViserUrdf):
     followed by a rotation about its axis, so each frame's quaternion is origin ⊗ axis-angle and
     its position never changes; only the actuated joints' quaternions are sent.
 
-    Planning reads only the URDF's joints (``app.model.urdf_joints``); this is where its links
+    Planning reads the URDF with lxml alone (``app.model.urdf_tree``); this is where its links
     (meshes, materials) are read, so a URDF yourdfpy cannot read is a one-line ``RobotModelError``
     here.
     """

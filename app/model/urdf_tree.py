@@ -5,7 +5,11 @@ checked where it is read, so a malformed attribute is refused naming its element
 checks refuse duplicate names, joints to undefined links, a link with two parents, a joint
 cycle and a second root link. The parsed elements are kept, so the importer can rewrite the
 document (mesh paths, inertias) without losing what it does not read (Gazebo tags,
-transmissions).
+transmissions). Planning reads the joints and the inertials through it too
+(``app.model.urdf_loading``): origins are composed as yourdfpy composes them (translation, then
+``trimesh.transformations.euler_matrix(roll, pitch, yaw, "sxyz")``, operation for operation), so
+the numbers are yourdfpy's to the last bit, as the physics model (which reads the URDF with
+yourdfpy) has them. Errors are one line naming the file and the element (``UrdfTreeError``).
 """
 
 from __future__ import annotations
@@ -16,11 +20,19 @@ from dataclasses import dataclass, field
 import numpy as np
 from lxml import etree
 
-from app.robot_import.errors import RobotImportError, one_line
+from app.model.errors import one_line
 
 MOVING_TYPES = ("revolute", "continuous", "prismatic", "floating", "planar")
 JOINT_TYPES = ("fixed", *MOVING_TYPES)
 MAX_DOCUMENT_BYTES = 32 * 1024 * 1024
+
+
+class UrdfTreeError(ValueError):
+    """A URDF that is not one robot tree, or a value in it that cannot be read; one line."""
+
+
+class MalformedXmlError(UrdfTreeError):
+    """The document is not well-formed XML (``parse_document`` may recover what lxml can)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,15 +102,18 @@ class UrdfTree:
 
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """URDF ``rpy``: roll about x, then pitch about y, then yaw about z, all fixed axes."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
+    """URDF ``rpy``: roll about x, then pitch about y, then yaw about z, all fixed axes; as
+    trimesh.transformations.euler_matrix(roll, pitch, yaw, "sxyz") computes it (yourdfpy's),
+    operation for operation."""
+    si, sj, sk = np.sin(roll), np.sin(pitch), np.sin(yaw)
+    ci, cj, ck = np.cos(roll), np.cos(pitch), np.cos(yaw)
+    cc, cs = ci * ck, ci * sk
+    sc, ss = si * ck, si * sk
     return np.array(
         [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
+            [cj * ck, sj * sc - cs, sj * cc + ss],
+            [cj * sk, sj * ss + cc, sj * cs - sc],
+            [-sj, cj * si, cj * ci],
         ]
     )
 
@@ -108,17 +123,17 @@ def _floats(
 ) -> tuple[float, ...]:
     if text is None:
         if default is None:
-            raise RobotImportError(f"{where} is missing")
+            raise UrdfTreeError(f"{where} is missing")
         return default
     parts = text.split()
     try:
         values = tuple(float(part) for part in parts)
     except ValueError:
-        raise RobotImportError(f"{where} {text.strip()[:40]!r} is not {count} numbers") from None
+        raise UrdfTreeError(f"{where} {text.strip()[:40]!r} is not {count} numbers") from None
     if len(values) != count:
-        raise RobotImportError(f"{where} {text.strip()[:40]!r} is not {count} numbers")
+        raise UrdfTreeError(f"{where} {text.strip()[:40]!r} is not {count} numbers")
     if not all(math.isfinite(v) for v in values):
-        raise RobotImportError(f"{where} {text.strip()[:40]!r} is not finite")
+        raise UrdfTreeError(f"{where} {text.strip()[:40]!r} is not finite")
     return values
 
 
@@ -143,10 +158,10 @@ def _geometry(element: etree._Element, role: str, link: str) -> Geometry | None:
     where = f"link {link}: {role}"
     geometry = element.find("geometry")
     if geometry is None:
-        raise RobotImportError(f"{where} has no <geometry>")
+        raise UrdfTreeError(f"{where} has no <geometry>")
     shapes = [child for child in geometry if isinstance(child.tag, str)]
     if len(shapes) != 1:
-        raise RobotImportError(f"{where} <geometry> needs exactly one shape")
+        raise UrdfTreeError(f"{where} <geometry> needs exactly one shape")
     shape = shapes[0]
     origin = _origin(element.find("origin"), where)
     kind = shape.tag
@@ -158,24 +173,24 @@ def _geometry(element: etree._Element, role: str, link: str) -> Geometry | None:
         radius = _float(shape.get("radius"), f"{where} {kind} radius")
         length = _float(shape.get("length"), f"{where} {kind} length")
         if radius is None or length is None:
-            raise RobotImportError(f"{where} {kind} needs radius and length")
+            raise UrdfTreeError(f"{where} {kind} needs radius and length")
         size = (radius, length)
     elif kind == "sphere":
         radius = _float(shape.get("radius"), f"{where} sphere radius")
         if radius is None:
-            raise RobotImportError(f"{where} sphere needs a radius")
+            raise UrdfTreeError(f"{where} sphere needs a radius")
         size = (radius,)
     elif kind == "mesh":
         filename = (shape.get("filename") or "").strip()
         if not filename:
-            raise RobotImportError(f"{where} mesh has no filename")
+            raise UrdfTreeError(f"{where} mesh has no filename")
         sx, sy, sz = _floats(shape.get("scale"), 3, f"{where} mesh scale", (1.0, 1.0, 1.0))
         scale = (sx, sy, sz)
         size = ()
     else:
-        raise RobotImportError(f"{where} shape <{kind}> is not box, cylinder, sphere or mesh")
+        raise UrdfTreeError(f"{where} shape <{kind}> is not box, cylinder, sphere or mesh")
     if any(v < 0 for v in size) or (kind != "mesh" and not all(v > 0 for v in size)):
-        raise RobotImportError(f"{where} {kind} size must be positive")
+        raise UrdfTreeError(f"{where} {kind} size must be positive")
     return Geometry(kind, origin, size, filename, scale, element, role)
 
 
@@ -191,7 +206,7 @@ def _inertial(element: etree._Element | None, link: str) -> Inertial | None:
     if mass is None:
         mass = 0.0
     if mass < 0:
-        raise RobotImportError(f"{where} mass {mass} is negative")
+        raise UrdfTreeError(f"{where} mass {mass} is negative")
     inertia_element = element.find("inertia")
     inertia = None
     if inertia_element is not None:
@@ -212,7 +227,7 @@ def _inertial(element: etree._Element | None, link: str) -> Inertial | None:
 def _link(element: etree._Element) -> Link:
     name = element.get("name")
     if not name:
-        raise RobotImportError("a <link> has no name")
+        raise UrdfTreeError("a <link> has no name")
     visuals = tuple(
         g for g in (_geometry(v, "visual", name) for v in element.findall("visual")) if g
     )
@@ -222,26 +237,33 @@ def _link(element: etree._Element) -> Link:
     return Link(name, _inertial(element.find("inertial"), name), visuals, collisions, element)
 
 
+def _named_link(element: etree._Element) -> Link:
+    name = element.get("name")
+    if not name:
+        raise UrdfTreeError("a <link> has no name")
+    return Link(name, None, (), (), element)
+
+
 def _joint(element: etree._Element) -> Joint:
     name = element.get("name")
     if not name:
-        raise RobotImportError("a <joint> has no name")
+        raise UrdfTreeError("a <joint> has no name")
     where = f"joint {name}"
     kind = element.get("type")
     if kind not in JOINT_TYPES:
-        raise RobotImportError(f"{where}: type {kind!r} is not one of {', '.join(JOINT_TYPES)}")
+        raise UrdfTreeError(f"{where}: type {kind!r} is not one of {', '.join(JOINT_TYPES)}")
     ends = {}
     for end in ("parent", "child"):
         tag = element.find(end)
         link = None if tag is None else tag.get("link")
         if not link:
-            raise RobotImportError(f"{where}: needs <{end} link=...>")
+            raise UrdfTreeError(f"{where}: needs <{end} link=...>")
         ends[end] = link
     axis = np.array(_floats(_attr(element, "axis", "xyz"), 3, f"{where}: axis", (1.0, 0.0, 0.0)))
     norm = float(np.linalg.norm(axis))
     if kind != "fixed":
         if norm < 1e-9:
-            raise RobotImportError(f"{where}: axis is zero")
+            raise UrdfTreeError(f"{where}: axis is zero")
         axis = axis / norm
     limit = element.find("limit")
     lower = upper = effort = velocity = None
@@ -271,21 +293,30 @@ def _attr(element: etree._Element, tag: str, attribute: str) -> str | None:
     return None if child is None else child.get(attribute)
 
 
-def parse_document(data: bytes, label: str) -> etree._ElementTree:
-    """Parse URDF bytes safely (no entities, no network); ``label`` names the file in errors."""
+def parse_document(data: bytes, label: str, recover: bool = False) -> etree._ElementTree:
+    """Parse URDF bytes safely (no entities, no network); ``label`` names the file in errors.
+    ``recover``: read what lxml can recover of a document that is not well-formed XML, as
+    yourdfpy does."""
     if len(data) > MAX_DOCUMENT_BYTES:
-        raise RobotImportError(f"{label}: larger than {MAX_DOCUMENT_BYTES >> 20} MiB")
+        raise UrdfTreeError(f"{label}: larger than {MAX_DOCUMENT_BYTES >> 20} MiB")
     parser = etree.XMLParser(
-        resolve_entities=False, no_network=True, huge_tree=False, remove_blank_text=True
+        resolve_entities=False,
+        no_network=True,
+        huge_tree=False,
+        remove_blank_text=True,
+        recover=recover,
     )
     try:
-        document = etree.ElementTree(etree.fromstring(data, parser))
+        root = etree.fromstring(data, parser)
+        if root is None:  # nothing recovered
+            raise etree.XMLSyntaxError("no element recovered", None, 0, 0)
+        document = etree.ElementTree(root)
     except etree.XMLSyntaxError as exc:
-        raise RobotImportError(f"{label}: malformed XML ({one_line(exc)})") from None
+        raise MalformedXmlError(f"{label}: malformed XML ({one_line(exc)})") from None
     except ValueError as exc:
-        raise RobotImportError(f"{label}: not readable as XML ({one_line(exc)})") from None
+        raise UrdfTreeError(f"{label}: not readable as XML ({one_line(exc)})") from None
     if document.docinfo.internalDTD is not None:
-        raise RobotImportError(f"{label}: a DOCTYPE with entities is not accepted")
+        raise UrdfTreeError(f"{label}: a DOCTYPE with entities is not accepted")
     return document
 
 
@@ -304,42 +335,50 @@ def _ancestors_cycle(
     return seen
 
 
-def tree_from_document(document: etree._ElementTree, label: str) -> UrdfTree:
-    """Links and joints of a parsed document, with the tree checks; errors name the element."""
+def tree_from_document(
+    document: etree._ElementTree, label: str, *, link_contents: bool = True, one_root: bool = True
+) -> UrdfTree:
+    """Links and joints of a parsed document, with the tree checks; errors name the element.
+
+    ``link_contents`` False reads only the links' names (no inertial, visual or collision: what
+    planning's joint tree needs, so a link it never looks at cannot stop it). ``one_root`` False
+    lets links that no joint reaches stand as further roots (yourdfpy's reading; the tree's
+    ``root`` is then the first such link), so the robot model can name the joint that is missing.
+    """
     root_element = document.getroot()
     if root_element.tag != "robot":
-        raise RobotImportError(f"{label}: the top element is <{root_element.tag}>, not <robot>")
+        raise UrdfTreeError(f"{label}: the top element is <{root_element.tag}>, not <robot>")
     try:
         links: dict[str, Link] = {}
         for element in root_element.findall("link"):
-            link = _link(element)
+            link = _link(element) if link_contents else _named_link(element)
             if link.name in links:
-                raise RobotImportError(f"link {link.name} is defined twice")
+                raise UrdfTreeError(f"link {link.name} is defined twice")
             links[link.name] = link
         joints: dict[str, Joint] = {}
         for element in root_element.findall("joint"):
             joint = _joint(element)
             if joint.name in joints:
-                raise RobotImportError(f"joint {joint.name} is defined twice")
+                raise UrdfTreeError(f"joint {joint.name} is defined twice")
             joints[joint.name] = joint
-    except RobotImportError as exc:
-        raise RobotImportError(f"{label}: {exc}") from None
+    except UrdfTreeError as exc:
+        raise UrdfTreeError(f"{label}: {exc}") from None
     if not links:
-        raise RobotImportError(f"{label}: the robot has no <link>")
+        raise UrdfTreeError(f"{label}: the robot has no <link>")
 
     parent_joint: dict[str, Joint] = {}
     child_joints: dict[str, list[Joint]] = {name: [] for name in links}
     for joint in joints.values():
         for end in (joint.parent, joint.child):
             if end not in links:
-                raise RobotImportError(f"{label}: joint {joint.name}: link {end} is not defined")
+                raise UrdfTreeError(f"{label}: joint {joint.name}: link {end} is not defined")
         if joint.parent == joint.child:
-            raise RobotImportError(
+            raise UrdfTreeError(
                 f"{label}: joint {joint.name}: its parent and child are both link {joint.child}"
             )
         if joint.child in parent_joint:
             other = parent_joint[joint.child].name
-            raise RobotImportError(
+            raise UrdfTreeError(
                 f"{label}: link {joint.child} is the child of two joints, {other} and "
                 f"{joint.name} (a joint cycle or a second parent)"
             )
@@ -349,14 +388,14 @@ def tree_from_document(document: etree._ElementTree, label: str) -> UrdfTree:
     roots = [name for name in links if name not in parent_joint]
     if not roots:
         cycle = _ancestors_cycle(joints, parent_joint, next(iter(links)))
-        raise RobotImportError(f"{label}: the joints form a cycle ({' -> '.join(cycle)})")
-    if len(roots) > 1:
-        raise RobotImportError(
+        raise UrdfTreeError(f"{label}: the joints form a cycle ({' -> '.join(cycle)})")
+    if len(roots) > 1 and one_root:
+        raise UrdfTreeError(
             f"{label}: two base links, {roots[0]} and {roots[1]}: every link but the base must "
             "be the child of a joint"
         )
-    reached = {roots[0]}
-    stack = [roots[0]]
+    reached = set(roots)
+    stack = list(roots)
     while stack:
         for joint in child_joints[stack.pop()]:
             reached.add(joint.child)
@@ -364,7 +403,7 @@ def tree_from_document(document: etree._ElementTree, label: str) -> UrdfTree:
     if len(reached) != len(links):
         stray = next(name for name in links if name not in reached)
         cycle = _ancestors_cycle(joints, parent_joint, stray)
-        raise RobotImportError(f"{label}: the joints form a cycle ({' -> '.join(cycle)})")
+        raise UrdfTreeError(f"{label}: the joints form a cycle ({' -> '.join(cycle)})")
     return UrdfTree(
         name=root_element.get("name") or "",
         root=roots[0],

@@ -1,5 +1,6 @@
-"""The light URDF joint reader against yourdfpy: the same joints, origins, axes, limits and base
-link to the last bit, on the built-in robot and on generated URDFs; errors in one line."""
+"""The URDF reader (app.model.urdf_tree), as planning uses it, against yourdfpy: the same joints,
+origins, axes (a moving joint's made a unit vector), limits and base link to the last bit, on the
+built-in robot and on generated URDFs; what is not one robot tree refused; errors in one line."""
 
 from __future__ import annotations
 
@@ -9,11 +10,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yourdfpy
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from app.model.robot import DEFAULT_ROBOT_DIR, RobotModelError, load_joint_tree
-from app.model.urdf_joints import JointTree, MalformedXmlError, UrdfReadError, read_joint_tree
+from app.model.errors import RobotModelError
+from app.model.robot import DEFAULT_ROBOT_DIR
+from app.model.urdf_loading import load_joint_tree
+from app.model.urdf_tree import (
+    MalformedXmlError,
+    UrdfTree,
+    UrdfTreeError,
+    parse_document,
+    tree_from_document,
+)
 
 URDF = DEFAULT_ROBOT_DIR / "little_quadruped.urdf"
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
@@ -25,31 +34,38 @@ def _yourdfpy(path: Path, scene_graph: bool = True) -> yourdfpy.URDF:
     return yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=scene_graph)
 
 
-def assert_same_as_yourdfpy(tree: JointTree, urdf: yourdfpy.URDF) -> None:
+def read_tree(path: Path) -> UrdfTree:
+    """The reader as planning's joint tree uses it, without the recovery of malformed XML."""
+    document = parse_document(path.read_bytes(), path.name)
+    return tree_from_document(document, path.name, link_contents=False, one_root=False)
+
+
+def assert_same_as_yourdfpy(tree: UrdfTree, urdf: yourdfpy.URDF) -> None:
     assert tree.name == urdf.robot.name
-    assert list(tree.link_names) == [link.name for link in urdf.robot.links]
-    assert tree.base_link == urdf._determine_base_link()
-    assert [j.name for j in tree.joints] == [j.name for j in urdf.robot.joints]
-    for ours, theirs in zip(tree.joints, urdf.robot.joints, strict=True):
+    assert list(tree.links) == [link.name for link in urdf.robot.links]
+    assert tree.root == urdf._determine_base_link()
+    assert list(tree.joints) == [j.name for j in urdf.robot.joints]
+    for ours, theirs in zip(tree.joints.values(), urdf.robot.joints, strict=True):
         assert (ours.type, ours.parent, ours.child) == (theirs.type, theirs.parent, theirs.child)
         if theirs.origin is None:
-            assert ours.origin is None
+            assert np.array_equal(ours.origin, np.eye(4))
         else:  # bit for bit, not approximately
             assert np.array_equal(ours.origin, theirs.origin), ours.name
-        assert np.array_equal(ours.axis, theirs.axis), ours.name
-        if theirs.limit is None:
-            assert ours.limit is None
-        else:
-            for field in ("effort", "velocity", "lower", "upper"):
-                assert getattr(ours.limit, field) == getattr(theirs.limit, field), field
-    assert tree.joint_map.keys() == urdf.joint_map.keys()
+        axis = np.asarray(theirs.axis, dtype=float)
+        if ours.moves:  # made a unit vector, as the robot model did with yourdfpy's axis
+            axis = axis / float(np.linalg.norm(axis))
+        assert np.array_equal(ours.axis, axis), ours.name
+        for field in ("effort", "velocity", "lower", "upper"):
+            expected = None if theirs.limit is None else getattr(theirs.limit, field)
+            assert getattr(ours, field) == expected, field
+    assert tree.joints.keys() == urdf.joint_map.keys()
 
 
 def test_the_built_in_robot_reads_as_in_yourdfpy():
-    tree = read_joint_tree(URDF)
+    tree = read_tree(URDF)
     urdf = _yourdfpy(URDF)
     assert_same_as_yourdfpy(tree, urdf)
-    assert tree.base_link == urdf.base_link == "base_link"
+    assert tree.root == urdf.base_link == "base_link"
     assert len(tree.joints) == 16
 
 
@@ -63,7 +79,7 @@ NAME = st.text("abcxyz_019", min_size=1, max_size=6)
 @st.composite
 def urdf_documents(draw) -> str:
     """A tree (or forest) of links and joints, every optional element and attribute present or
-    not."""
+    not (a moving joint's axis, if written, not zero)."""
     links = draw(st.lists(NAME, min_size=1, max_size=6, unique=True))
     robot = ET.Element("robot", name=draw(NAME))
     for name in draw(st.permutations(links)):  # the base link need not come first
@@ -73,9 +89,8 @@ def urdf_documents(draw) -> str:
         if draw(st.integers(0, 4)) == 0:
             continue  # a link no joint reaches: one more candidate for the base link
         joint = ET.Element("joint", name=f"j_{child}")
-        kind = draw(st.sampled_from((*JOINT_TYPES, None)))
-        if kind is not None:
-            joint.set("type", kind)
+        kind = draw(st.sampled_from(JOINT_TYPES))
+        joint.set("type", kind)
         ET.SubElement(joint, "parent", link=links[draw(st.integers(0, k - 1))])
         ET.SubElement(joint, "child", link=child)
         for tag, attributes in (("origin", ("xyz", "rpy")), ("axis", ("xyz",))):
@@ -83,7 +98,11 @@ def urdf_documents(draw) -> str:
                 element = ET.SubElement(joint, tag)
                 for attribute in attributes:
                     if draw(st.booleans()):
-                        element.set(attribute, draw(TRIPLE))
+                        triple = draw(TRIPLE)
+                        if tag == "axis" and kind != "fixed":
+                            norm = np.linalg.norm([float(v) for v in triple.split()])
+                            assume(norm >= 1e-9)  # the reader refuses a shorter axis
+                        element.set(attribute, triple)
         if draw(st.booleans()):
             limit = ET.SubElement(joint, "limit")
             for attribute in ("effort", "velocity", "lower", "upper"):
@@ -101,7 +120,7 @@ def urdf_documents(draw) -> str:
 def test_generated_urdfs_read_as_in_yourdfpy(tmp_path, document):
     path = tmp_path / "robot.urdf"
     path.write_text(document)
-    assert_same_as_yourdfpy(read_joint_tree(path), _yourdfpy(path, scene_graph=False))
+    assert_same_as_yourdfpy(read_tree(path), _yourdfpy(path, scene_graph=False))
 
 
 def test_a_rotated_origin_matches_yourdfpy_bit_for_bit(tmp_path):
@@ -109,9 +128,9 @@ def test_a_rotated_origin_matches_yourdfpy_bit_for_bit(tmp_path):
     assert 'rpy="0.3 -1.2 2.9"' in text
     path = tmp_path / "rotated.urdf"
     path.write_text(text)
-    tree = read_joint_tree(path)
+    tree = read_tree(path)
     assert_same_as_yourdfpy(tree, _yourdfpy(path))
-    assert not np.allclose(tree.joint_map["LF_hip"].origin[:3, :3], np.eye(3))
+    assert not np.allclose(tree.joints["LF_hip"].origin[:3, :3], np.eye(3))
 
 
 # --- refusals ---------------------------------------------------------------------------------
@@ -126,23 +145,23 @@ def _urdf_with(tmp_path: Path, body: str) -> Path:
 REFUSED = {
     "child link not defined": (
         "<joint name='j' type='fixed'><parent link='a'/><child link='c'/></joint>",
-        "joint j: child link 'c' is not defined",
+        "joint j: link c is not defined",
     ),
     "two parents": (
         "<joint name='j' type='fixed'><parent link='a'/><child link='b'/></joint>"
         "<joint name='k' type='fixed'><parent link='a'/><child link='b'/></joint>",
-        "joint k: link 'b' has two parent joints",
+        "link b is the child of two joints, j and k",
     ),
     "no parent": ("<joint name='j' type='fixed'><child link='b'/></joint>", "joint j: needs"),
     "origin of two numbers": (
         "<joint name='j' type='fixed'><parent link='a'/><child link='b'/>"
         "<origin xyz='0 1'/></joint>",
-        "joint j: origin xyz needs 3 numbers",
+        "joint j: origin xyz '0 1' is not 3 numbers",
     ),
     "a word for a number": (
         "<joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
         "<limit lower='low' upper='1'/></joint>",
-        "joint j: limit lower: 'low' is not a number",
+        "joint j: limit lower 'low' is not 1 numbers",
     ),
 }
 
@@ -163,8 +182,8 @@ def test_what_yourdfpy_refuses_is_refused(tmp_path, body):
     path = _urdf_with(tmp_path, body)
     with pytest.raises((ValueError, AttributeError)):  # yourdfpy's plain Python errors
         _yourdfpy(path)
-    with pytest.raises(UrdfReadError):
-        read_joint_tree(path)
+    with pytest.raises(UrdfTreeError):
+        read_tree(path)
 
 
 def test_a_missing_file_is_named(tmp_path):
@@ -174,12 +193,12 @@ def test_a_missing_file_is_named(tmp_path):
         load_joint_tree(tmp_path / "nope.urdf")
 
 
-def test_malformed_xml_is_left_to_yourdfpy_which_recovers_what_it_can(tmp_path):
+def test_malformed_xml_is_read_as_yourdfpy_reads_it_from_what_lxml_recovers(tmp_path):
     text = URDF.read_text()
     path = tmp_path / "cut.urdf"
     path.write_text(text[: text.rindex("</robot>")])  # no closing tag: lxml recovers it all
     with pytest.raises(MalformedXmlError, match="line"):
-        read_joint_tree(path)
+        read_tree(path)
     tree = load_joint_tree(path)
     assert_same_as_yourdfpy(tree, _yourdfpy(path))
     assert len(tree.joints) == 16
@@ -193,4 +212,36 @@ def test_malformed_xml_that_does_not_recover_names_the_xml_error(tmp_path):
         load_joint_tree(path)
     message = str(caught.value)
     assert message.startswith("half.urdf: cannot read the URDF (") and "line" in message
+    assert "\n" not in message
+
+
+def test_the_importer_refuses_a_second_root_that_planning_reads(tmp_path):
+    path = _urdf_with(tmp_path, "")
+    assert load_joint_tree(path).root == "a"
+    with pytest.raises(UrdfTreeError, match="two base links, a and b"):
+        tree_from_document(parse_document(path.read_bytes(), path.name), path.name)
+
+
+NOT_A_TREE = {
+    "a joint without a type": (
+        "<joint name='j'><parent link='a'/><child link='b'/></joint>",
+        "joint j: type None is not one of",
+    ),
+    "a moving joint with a zero axis": (
+        "<joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
+        "<axis xyz='0 0 0'/><limit lower='-1' upper='1'/></joint>",
+        "joint j: axis is zero",
+    ),
+}
+
+
+@pytest.mark.parametrize("body, named", NOT_A_TREE.values(), ids=NOT_A_TREE.keys())
+def test_what_is_not_a_robot_tree_is_refused_in_one_line(tmp_path, body, named):
+    # yourdfpy reads these; the reader, shared with the importer, refuses them.
+    path = _urdf_with(tmp_path, body)
+    with pytest.raises(RobotModelError) as caught:
+        load_joint_tree(path)
+    message = str(caught.value)
+    assert message.startswith("robot.urdf: cannot read the URDF (")
+    assert named in message
     assert "\n" not in message
