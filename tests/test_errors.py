@@ -48,11 +48,11 @@ HARDWARE_FAILURES = ("app.servo.backends.BackendError",)
 # The builtin base each class had before it was rooted: ``except ValueError`` (or
 # ``RuntimeError``) in and around Trotter still catches it.
 BUILTIN_BASES = {
-    "app.model.robot.RobotModelError": ValueError,
+    "app.model.errors.RobotModelError": ValueError,
     "app.model.robot_library.RobotLibraryError": ValueError,
     "app.model.servo_library.ServoLibraryError": ValueError,
-    "app.model.urdf_joints.UrdfReadError": ValueError,
-    "app.model.urdf_joints.MalformedXmlError": ValueError,
+    "app.model.urdf_tree.UrdfTreeError": ValueError,
+    "app.model.urdf_tree.MalformedXmlError": ValueError,
     "app.planning.default_gait.DefaultGaitError": ValueError,
     "app.planning.drive_planner.DriveRefusedError": ValueError,
     "app.planning.presets.PresetError": ValueError,
@@ -73,6 +73,9 @@ BUILTIN_BASES = {
     "app.tuning.workers.WorkerError": RuntimeError,
     "app.ui.request_hook.RequestGuardMissingError": RuntimeError,
     "app.ui.value_resend.ValueResendUnsupportedError": RuntimeError,
+    "app.ui.viser_thread.ViserThreadNotFoundError": RuntimeError,
+    "app.ui.urdf_internals.ViserUrdfUnsupportedError": RuntimeError,
+    "app.api.request_body.RequestBodyUnsupportedError": RuntimeError,
 }
 
 

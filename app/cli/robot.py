@@ -15,7 +15,8 @@ from pathlib import Path
 
 from app.cli.common import Command, Parser, UserError
 from app.core import errors
-from app.model.robot import JOINTS, LEGS, Robot, load_robot
+from app.model.geometry import JOINTS, LEGS, Robot
+from app.model.robot import load_robot
 from app.model.robot_library import is_builtin, list_robots, resolve_robot
 from app.model.servo_library import (
     DEFAULT_SERVO,
@@ -100,7 +101,7 @@ def robot_summary(robot: Robot, folder: Path) -> list[str]:
 
 def mass_lines(robot: Robot, folder: Path) -> list[str]:
     """The robot's total mass (its URDF's links), and what an import estimated of it."""
-    from app.planning.balance import robot_mass_model
+    from app.model.mass import robot_mass_model
 
     total = robot_mass_model(robot).total_mass_kg
     line = f"  mass: {total:.3f} kg"

@@ -49,7 +49,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from app.model.robot import LEG_SIGN_Y, Robot
+from app.model.geometry import LEG_SIGN_Y, Robot
 
 # A joint may sit this far beyond its URDF limit before it counts as a violation (rad): the
 # plan is exact to float precision, so this only absorbs round-off.
@@ -66,12 +66,21 @@ class IKStatus(IntEnum):
 
     @property
     def label(self) -> str:
-        return {
-            IKStatus.OK: "ok",
-            IKStatus.OUT_OF_REACH: "out of reach",
-            IKStatus.INSIDE_INNER_LIMIT: "inside the inner limit",
-            IKStatus.JOINT_LIMIT: "beyond a joint limit",
-        }[self]
+        return ik_status_text(self)
+
+
+_STATUS_TEXT = {
+    IKStatus.OK: "ok",
+    IKStatus.OUT_OF_REACH: "out of reach",
+    IKStatus.INSIDE_INNER_LIMIT: "too close to the hip (inside the inner limit)",
+    IKStatus.JOINT_LIMIT: "beyond a joint limit",
+}
+
+
+def ik_status_text(status: int) -> str:
+    """What an IK status says about a foot target, worded once for every message: "out of
+    reach", "too close to the hip (inside the inner limit)", "beyond a joint limit" (or "ok")."""
+    return _STATUS_TEXT[IKStatus(int(status))]
 
 
 @dataclass(frozen=True)

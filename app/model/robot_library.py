@@ -22,10 +22,11 @@ import numpy as np
 
 from app.core.errors import UserError
 from app.core.paths import user_robots_dir
-from app.model.robot import ASSETS_DIR, Robot
+from app.model.geometry import Robot
+from app.model.robot import ASSETS_DIR
+from app.model.robot_files import ROBOT_FILE
 
 BUILTIN_ROBOTS_DIR = ASSETS_DIR / "robots"
-ROBOT_FILE = "robot.json"
 
 
 class RobotLibraryError(UserError, ValueError):

@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Literal
 
 from app.core.errors import UserError
-from app.model.robot import ASSETS_DIR, ServoSpec
+from app.model.geometry import ServoSpec
+from app.model.robot import ASSETS_DIR
 
 SERVO_LIBRARY_PATH = ASSETS_DIR / "servos.json"
 SERVO_LIBRARY_FORMAT = "trotter-servo-library/1"

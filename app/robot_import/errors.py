@@ -4,6 +4,15 @@ one-line message naming the element."""
 from __future__ import annotations
 
 from app.core.errors import UserError
+from app.model.errors import one_line
+
+__all__ = [
+    "RobotBuildError",
+    "RobotFolderError",
+    "RobotImportError",
+    "RobotNameTakenError",
+    "one_line",
+]
 
 
 class RobotFolderError(UserError, ValueError):
@@ -20,8 +29,3 @@ class RobotImportError(RobotFolderError):
 
 class RobotBuildError(RobotFolderError):
     """Robot dimensions, limits or masses that do not make a robot; names the value."""
-
-
-def one_line(text: object) -> str:
-    """Collapse whitespace so a library's multi-line message stays one line."""
-    return " ".join(str(text).split())

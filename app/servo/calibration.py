@@ -26,7 +26,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from app.core.errors import UserError
 from app.core.files import write_atomic
-from app.model.robot import DEFAULT_ROBOT_DIR, JOINTS, LEGS, Robot
+from app.model.geometry import JOINTS, LEGS, Robot
+from app.model.robot import DEFAULT_ROBOT_DIR
 from app.model.robot_library import user_files_dir
 from app.planning.gait import GaitPlan
 

@@ -36,7 +36,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from app.core.errors import UserError
-from app.model.robot import Robot
+from app.model.geometry import Robot
 from app.planning.default_gait import DefaultGaitError, robot_default_gait
 from app.planning.gait import GaitParams
 

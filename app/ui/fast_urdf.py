@@ -18,7 +18,8 @@ import viser
 import viser.transforms as tf
 from viser.extras import ViserUrdf
 
-from app.model.robot import LEGS, Robot, RobotModelError
+from app.model.errors import RobotModelError
+from app.model.geometry import LEGS, Robot
 from app.ui.frame_poses import send_orientations
 from app.ui.urdf_internals import read_urdf_drawing
 
@@ -31,7 +32,7 @@ class FastViserUrdf(ViserUrdf):
     followed by a rotation about its axis, so each frame's quaternion is origin ⊗ axis-angle and
     its position never changes; only the actuated joints' quaternions are sent.
 
-    Planning reads only the URDF's joints (``app.model.urdf_joints``); this is where its links
+    Planning reads the URDF with lxml alone (``app.model.urdf_tree``); this is where its links
     (meshes, materials) are read, so a URDF yourdfpy cannot read is a one-line ``RobotModelError``
     here. What viser drew (its frames, meshes and model) comes from ``app.ui.urdf_internals``,
     which fails loudly if a viser upgrade moved it.
