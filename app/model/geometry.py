@@ -10,7 +10,7 @@ body frame (x forward, y left, z up, origin at the base link's origin; ``base_ro
 URDF base frame into it), as ``(4, ...)`` arrays in ``LEGS`` order (``LegGeometry``; read by
 ``app.model.urdf_geometry``).
 
-The paper's robot (Fig. 2, equations (1)-(7)) is the special case ``PaperLayout``: each hip at
+The paper's robot (Fig. 2, equations (1)-(7)) is the special case ``PaperDimensions``: each hip at
 (±b, ±w, -h) rolling about +x on the left and -x on the right, the shoulder pitching about -y at
 L1 below it, the knee about -y at L2 below that, the foot L3 below the knee, all legs alike.
 Such a robot keeps the paper's numbers and the paper's fast IK (``app.model.kinematics``).
@@ -77,7 +77,7 @@ class ServoSpec:
 
 
 @dataclass(frozen=True)
-class PaperLayout:
+class PaperDimensions:
     """The paper's numbers (Fig. 2): hip offsets b, w, h and link lengths L1-L3 (m)."""
 
     b_m: float
@@ -208,7 +208,7 @@ class Robot:
     foot_links: tuple[str, ...]  # (4,) the link each foot point is fixed to
     foot_points_m: np.ndarray  # (4, 3) the foot point in its link's frame (a sphere's centre)
     knee_branch: np.ndarray  # (4,) ±1: the default knee branch (see app.model.kinematics)
-    paper: PaperLayout | None = None  # the paper's numbers, when the robot has its layout
+    paper: PaperDimensions | None = None  # the paper's numbers, when the robot has its layout
     axis_error_rad: float = 0.0  # how far the worst URDF axis was from its ideal direction
     # robot.json's "default_gait": GaitParams fields (read by app.planning.default_gait); None: none
     # kept. A plain dict, so the robot pickles into the tuner's worker processes; never changed.

@@ -28,7 +28,7 @@ from app.model.geometry import (
     LEGS,
     STANCE_EXTENSION,
     LegGeometry,
-    PaperLayout,
+    PaperDimensions,
     Robot,
     ServoSpec,
 )
@@ -57,7 +57,7 @@ __all__ = [
     "ROBOT_FILE",
     "STANCE_EXTENSION",
     "LegGeometry",
-    "PaperLayout",
+    "PaperDimensions",
     "Robot",
     "RobotModelError",
     "RobotSettings",

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.model.errors import RobotModelError
-from app.model.geometry import JOINTS, LEG_SIGN_X, LEG_SIGN_Y, LEGS, LegGeometry, PaperLayout
+from app.model.geometry import JOINTS, LEG_SIGN_X, LEG_SIGN_Y, LEGS, LegGeometry, PaperDimensions
 from app.model.settings_json import FORWARD_ROTATIONS, RobotSettings
 from app.model.urdf_tree import Joint, UrdfTree
 
@@ -252,9 +252,9 @@ def _check_sides(legs: LegGeometry, joint_map: tuple[str, ...]) -> None:
             )
 
 
-def _paper_layout(
+def _paper_dimensions(
     legs: LegGeometry, rotation: np.ndarray, lower: np.ndarray, upper: np.ndarray
-) -> PaperLayout | None:
+) -> PaperDimensions | None:
     """The paper's numbers if the legs have exactly its layout (and limits within ±π)."""
     down = np.array([0.0, 0.0, -1.0])
     if not np.array_equal(rotation, np.eye(3)):
@@ -278,7 +278,7 @@ def _paper_layout(
     values = np.stack([b, w, h, *lengths], axis=-1)
     if not np.allclose(values, values[0], rtol=0, atol=_TOL_M) or np.any(values[0] <= 0):
         return None
-    return PaperLayout(*(float(v) for v in values[0]))
+    return PaperDimensions(*(float(v) for v in values[0]))
 
 
 def geometry_from_urdf(urdf: UrdfTree, settings: RobotSettings | None = None) -> dict:
@@ -332,6 +332,6 @@ def geometry_from_urdf(urdf: UrdfTree, settings: RobotSettings | None = None) ->
         "foot_links": tuple(settings.foot_links),
         "foot_points_m": np.array(settings.foot_points_m, dtype=float),
         "foot_radius_m": np.array(settings.foot_radii_m, dtype=float),
-        "paper": _paper_layout(legs, rotation, lower, upper),
+        "paper": _paper_dimensions(legs, rotation, lower, upper),
         "axis_error_rad": axis_error,
     }
