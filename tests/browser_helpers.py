@@ -38,6 +38,30 @@ def open_designer(browser, designer: Designer, width: int = 900, height: int = 6
     return page
 
 
+# Each tab of the designer (app.ui.tabs) and the folders built in it, top to bottom.
+TAB_FOLDERS = {
+    "Design": ("Gait", "Playback", "Presets", "Charts"),
+    "Robot and servos": ("Servo link", "Calibration", "Robot model"),
+    "Physics and tuning": ("Physics check", "Tune"),
+    "Drive": ("Drive",),
+}
+
+
+def folder_title(page, title: str):
+    """A folder's title, not the tab label of the same text (the Drive tab's Drive folder)."""
+    return page.locator(
+        f'xpath=//*[normalize-space(text())="{title}"][not(ancestor-or-self::*[@role="tab"])]'
+    )
+
+
+def open_tab(page, label: str) -> None:
+    """Open the designer's tab ``label``: only the open tab's controls are on the page. Waits
+    until the tab is the selected one and its first folder is shown."""
+    page.get_by_role("tab", name=label, exact=True).click()
+    page.locator(f'[role="tab"][title="{label}"][aria-selected="true"]').wait_for()
+    folder_title(page, TAB_FOLDERS[label][0]).wait_for()
+
+
 def slider_root(page, label: str):
     """The Mantine slider that a viser label names (``<label for=id>`` → ``#id``)."""
     target = page.locator("label", has_text=label).first.get_attribute("for")

@@ -15,6 +15,7 @@ from tests.api_helpers import session_in
 from tests.browser_helpers import (
     STATE_TIMEOUT_S,
     open_designer,
+    open_tab,
     running_designer,
     slider_thumb,
     wait_until,
@@ -41,6 +42,7 @@ def test_nudge_save_and_the_pose_buttons(chromium, tmp_path):
         session.servo.connect("ssc32", emulator.path)
         calibration = designer.robot_panel.calibration
         page = open_designer(chromium, designer)
+        open_tab(page, "Robot and servos")
         page.get_by_text("Calibration", exact=True).click()
         page.get_by_label("Joint").first.click()
         page.get_by_role("option", name=JOINT, exact=True).click()

@@ -20,7 +20,7 @@ from app.cli import main
 from app.planning.gait import GaitParams
 from app.runtime.session import Session
 from app.ui.controls import GAIT_FIELDS
-from tests.browser_helpers import free_port, running_designer
+from tests.browser_helpers import free_port, open_tab, running_designer
 
 REPO = Path(__file__).resolve().parents[1]
 STARTUP_TIMEOUT_S = 180
@@ -192,6 +192,7 @@ def test_sigterm_after_a_physics_check_exits_cleanly(chromium):
         try:
             page.set_default_timeout(120_000)
             page.goto(f"http://127.0.0.1:{served.port}")
+            open_tab(page, "Physics and tuning")
             page.get_by_role("button", name="Run physics check").click()
             page.get_by_text("Done:").first.wait_for()
         finally:

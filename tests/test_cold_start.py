@@ -21,7 +21,13 @@ from pathlib import Path
 import pytest
 
 from app.model.robot import default_robot
-from tests.browser_helpers import PAGE_TIMEOUT_MS, canvas_is_rendered, free_port, wait_until
+from tests.browser_helpers import (
+    PAGE_TIMEOUT_MS,
+    canvas_is_rendered,
+    free_port,
+    open_tab,
+    wait_until,
+)
 from tests.viser_client import SceneWatcher, visual_count
 
 REPO = Path(__file__).resolve().parents[1]
@@ -246,8 +252,11 @@ def test_a_page_opened_when_announced_shows_the_whole_designer(chromium):
         page.goto(f"http://127.0.0.1:{port}")  # at once, before the meshes have loaded
         read_until(process, lines, "timing:")
         # Controls built before the meshes and after them (robot and physics panels).
-        for text in ("Stride (cm)", "Joint angles over one cycle (°)", "Upload & play"):
+        for text in ("Stride (cm)", "Joint angles over one cycle (°)"):
             page.get_by_text(text).first.wait_for()
+        open_tab(page, "Robot and servos")
+        page.get_by_text("Upload & play").first.wait_for()
+        open_tab(page, "Physics and tuning")
         page.get_by_text("Physics check").first.wait_for()
         canvas = page.locator("canvas").first
         wait_until(lambda: canvas_is_rendered(canvas.screenshot())[0], what="a rendered scene")

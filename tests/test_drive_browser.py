@@ -13,8 +13,10 @@ from app.api import ApiSettings, create_app
 from app.api.server import ApiServer
 from app.runtime.session import Session
 from tests.browser_helpers import (
+    folder_title,
     free_port,
     open_designer,
+    open_tab,
     running_designer,
     slider_thumb,
     slider_value,
@@ -94,7 +96,8 @@ def test_the_drive_panel_starts_steers_and_stops(chromium, served):
     session, designer, _api = served
     page = open_designer(chromium, designer)
     try:
-        page.get_by_text("Drive", exact=True).click()  # the folder opens
+        open_tab(page, "Drive")
+        folder_title(page, "Drive").click()  # the folder opens
         page.get_by_role("button", name="Start driving").click()
         wait_until(lambda: session.drive.active, what="the drive started")
         thumb = slider_thumb(page, "Forward (cm/s)")

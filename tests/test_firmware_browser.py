@@ -11,7 +11,7 @@ import pytest
 
 from app.runtime.session import Session
 from app.servo.arduino_export import SKETCH_NAME, export_sketch
-from tests.browser_helpers import open_designer, running_designer, wait_until
+from tests.browser_helpers import open_designer, open_tab, running_designer, wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -21,6 +21,7 @@ def test_export_firmware_downloads_the_sketch_of_the_current_plan(chromium, tmp_
     with running_designer(session) as designer:
         designer.set_playing(False)  # the page loads faster with the robot standing
         page = open_designer(chromium, designer)
+        open_tab(page, "Robot and servos")
         button = page.get_by_role("button", name="Export firmware")
         with page.expect_download() as download_info:
             button.click()

@@ -9,7 +9,7 @@ from pathlib import Path
 from app.robot_import import import_urdf
 from app.runtime.session import Session
 from app.ui.panels.robot_model import ROBOT_LABEL
-from tests.browser_helpers import open_designer, running_designer, wait_until
+from tests.browser_helpers import open_designer, open_tab, running_designer, wait_until
 from tests.test_imported_robots import SAMPLES
 from tests.test_robot_panel_notice_browser import choose
 
@@ -27,6 +27,7 @@ def test_each_imported_style_is_shown_in_the_designer(chromium, tmp_path: Path) 
     with running_designer(session) as designer:
         designer.set_playing(False)  # the page keeps up with the switches with the robot standing
         page = open_designer(chromium, designer, height=900)
+        open_tab(page, "Robot and servos")
         page.get_by_text("Robot model").first.wait_for()
         page.get_by_role("button", name="Refresh the robot list").first.click()
         for name in names:

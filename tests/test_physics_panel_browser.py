@@ -9,6 +9,7 @@ from app.runtime.session import Session
 from app.ui.panels.physics import STALE_TEXT
 from tests.browser_helpers import (
     open_designer,
+    open_tab,
     running_designer,
     slider_thumb,
     wait_until,
@@ -24,6 +25,7 @@ def test_physics_check_runs_shows_metrics_plays_the_robot_and_goes_stale(chromiu
     with running_designer(session) as designer:
         panel = designer.physics
         page = open_designer(chromium, designer)
+        open_tab(page, "Physics and tuning")
 
         # Two cycles, set in the page: 4 by default, one cycle per arrow key.
         thumb = slider_thumb(page, CYCLES_LABEL)
@@ -66,9 +68,11 @@ def test_physics_check_runs_shows_metrics_plays_the_robot_and_goes_stale(chromiu
         assert abs(first[1] - (-0.25)) < 0.05  # beside the kinematic robot
 
         # A gait change in the page: the result is marked stale there.
+        open_tab(page, "Design")
         stride = slider_thumb(page, "Stride (cm)")
         stride.focus()
         stride.press("ArrowRight")
         wait_until(lambda: panel.stale, what="stale on the server")
+        open_tab(page, "Physics and tuning")
         page.get_by_text(STALE_TEXT).wait_for()
         page.close()

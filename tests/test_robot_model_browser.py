@@ -14,7 +14,7 @@ from app.robot_import.builder import build_robot
 from app.robot_import.checked import save_checked
 from app.runtime.session import Session
 from app.ui.panels.robot_model import ROBOT_LABEL
-from tests.browser_helpers import open_designer, running_designer, wait_until
+from tests.browser_helpers import open_designer, open_tab, running_designer, wait_until
 from tests.test_robot_panel_notice_browser import choose, text_input
 
 # Robots that reach the designer through the library: an import and two builds.
@@ -42,6 +42,7 @@ def test_pick_edit_and_save_robots_in_the_browser(chromium):
     session = Session()
     with running_designer(session) as designer:
         page = open_designer(chromium, designer, height=900)
+        open_tab(page, "Robot and servos")
         page.get_by_text("Robot model").first.wait_for()
         for name in LIBRARY:
             choose(page, ROBOT_LABEL, name)

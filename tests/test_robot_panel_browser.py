@@ -6,7 +6,7 @@ import pytest
 
 from app.runtime.session import Session
 from app.servo.streamer import StreamState
-from tests.browser_helpers import open_designer, running_designer, wait_until
+from tests.browser_helpers import open_designer, open_tab, running_designer, wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -15,6 +15,7 @@ def test_upload_to_sim_then_stop_from_the_page(chromium):
     session = Session()
     with running_designer(session) as designer:
         page = open_designer(chromium, designer)
+        open_tab(page, "Robot and servos")
         designer.robot_panel.robot.cycles.value = 200  # long enough to be stopped mid-stream
         page.get_by_role("button", name="Upload & play").click()
         wait_until(lambda: session.servo.status().stream.frames_sent >= 3, what="frames streaming")

@@ -14,7 +14,13 @@ import pytest
 from app.runtime.session import Session
 from app.servo.streamer import StreamState
 from app.ui.designer import CHART_EVERY_TICKS
-from tests.browser_helpers import STATE_TIMEOUT_S, open_designer, running_designer, wait_until
+from tests.browser_helpers import (
+    STATE_TIMEOUT_S,
+    open_designer,
+    open_tab,
+    running_designer,
+    wait_until,
+)
 from tests.servo_emulator import PtyEmulator
 
 pytestmark = pytest.mark.browser
@@ -63,6 +69,7 @@ def test_a_refusal_stays_until_the_next_action(chromium):
     with running_designer(session) as designer:
         designer.set_playing(False)  # the page loads faster with the robot standing
         page = open_designer(chromium, designer)
+        open_tab(page, "Robot and servos")
         page.get_by_role("button", name="Disconnect").click()
         wait_until(lambda: not session.servo.connected, what="disconnected")
 
@@ -93,6 +100,7 @@ def test_stop_with_relax_on_relaxes_every_servo(chromium):
     with PtyEmulator("ssc32", CHANNELS) as emulator, running_designer(session) as designer:
         designer.set_playing(False)  # the page loads faster with the robot standing
         page = open_designer(chromium, designer)
+        open_tab(page, "Robot and servos")
         connect_in_page(page, designer, "ssc32", emulator.path)
         wait_until(lambda: session.servo.connection().port == emulator.path, what="connected")
         page.get_by_text("Relax servos on stop").click()
@@ -119,6 +127,7 @@ def test_unplug_mid_stream_is_shown_and_reconnect_resumes(chromium, tmp_path):
     with running_designer(session) as designer:
         designer.set_playing(False)  # the page loads faster with the robot standing
         page = open_designer(chromium, designer)
+        open_tab(page, "Robot and servos")
         emulator = PtyEmulator("ssc32", CHANNELS, link=link)
         try:
             connect_in_page(page, designer, "ssc32", str(link))

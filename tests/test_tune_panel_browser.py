@@ -13,6 +13,7 @@ import pytest
 from app.runtime.session import Session
 from tests.browser_helpers import (
     open_designer,
+    open_tab,
     running_designer,
     slider_value,
     wait_until,
@@ -51,6 +52,7 @@ def test_start_a_tiny_tuning_follow_it_and_apply_it_in_the_page(chromium):
         panel = designer.tune
         c = panel.controls
         page = open_designer(chromium, designer, height=900)
+        open_tab(page, "Physics and tuning")
         page.get_by_text("Tune", exact=True).click()
         page.get_by_text("Worlds and seed", exact=True).click()
 
@@ -117,10 +119,14 @@ def test_start_a_tiny_tuning_follow_it_and_apply_it_in_the_page(chromium):
         tuned = best.params
         # The sliders can only move if the best is not the start (3 cm, 50 %).
         assert (tuned.swing_height_m, tuned.duty) != (0.03, 0.5)
+        open_tab(page, "Design")
         assert slider_value(page, "Swing height (cm)") == pytest.approx(3.0)
 
+        open_tab(page, "Physics and tuning")
         page.get_by_role("button", name="Apply the best gait").click()
         wait_until(lambda: session.params == tuned, what="the tuned gait in the session")
+        page.get_by_text(f"Applied trial {best.number}").wait_for()
+        open_tab(page, "Design")
         wait_until(
             lambda: (
                 slider_value(page, "Swing height (cm)")
@@ -129,7 +135,6 @@ def test_start_a_tiny_tuning_follow_it_and_apply_it_in_the_page(chromium):
             what="the swing height slider at the tuned value",
         )
         assert slider_value(page, "Duty (% support)") == pytest.approx(100 * tuned.duty, abs=1e-4)
-        page.get_by_text(f"Applied trial {best.number}").wait_for()
         # The physics check runs the tuned gait, with the simulated robot shown.
         physics = designer.physics
         wait_until(

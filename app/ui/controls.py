@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, replace
 
 import viser
@@ -16,6 +17,7 @@ from app.model.robot import LEGS, Robot
 from app.planning.default_gait import MARGIN, DefaultGaitError, body_height_at, robot_default_gait
 from app.planning.gait import GaitParams
 from app.planning.gait_library import GAIT_NAMES
+from app.ui.tabs import STATUS_ORDER
 
 PAPER = GaitParams()
 
@@ -191,11 +193,14 @@ def build_gait_controls(
     params: GaitParams,
     fields: tuple[GaitField, ...] = GAIT_FIELDS,
     default: GaitParams = PAPER,
+    tab: viser.GuiTabHandle | None = None,
 ) -> GaitControls:
-    """The Gait folder; ``fields`` are the sliders' ranges (``gait_fields``), ``default`` the
-    robot's default gait, marked on the stride, period and duty sliders."""
+    """The Gait folder and its readouts in ``tab``, its feasibility status above the tabs;
+    ``fields`` are the sliders' ranges (``gait_fields``), ``default`` the robot's default
+    gait, marked on the stride, period and duty sliders."""
     paper = default == PAPER
-    with server.gui.add_folder("Gait"):
+    status = server.gui.add_markdown("", order=STATUS_ORDER)
+    with tab or nullcontext(), server.gui.add_folder("Gait"):
         gait = server.gui.add_dropdown(
             "Gait (phase pattern)",
             options=GAIT_NAMES,
@@ -231,8 +236,8 @@ def build_gait_controls(
         reset = server.gui.add_button(
             RESET_LABEL[paper], icon=viser.Icon.REFRESH, hint=reset_hint(default)
         )
-    status = server.gui.add_markdown("")
-    readouts = server.gui.add_markdown("")
+    with tab or nullcontext():
+        readouts = server.gui.add_markdown("")
     return GaitControls(
         sliders=sliders, gait=gait, knees=knees, reset=reset, status=status, readouts=readouts
     )

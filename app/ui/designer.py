@@ -51,6 +51,7 @@ from app.ui.controls import (
 from app.ui.plots import CycleCurves, build_charts, sample_cycle
 from app.ui.request_hook import start_guarded_viser
 from app.ui.scene import RobotScene, ScenePose, loop_cycles
+from app.ui.tabs import build_tabs
 from app.ui.value_resend import check_value_resend, resend_value
 
 PLAYBACK_HZ = 60.0
@@ -150,12 +151,18 @@ class Designer:
 
         plan = session.plan
         active = session.active_plan
+        self.tabs = build_tabs(self.server)  # STOP and the gait's status sit above them
         self.gait = build_gait_controls(
-            self.server, plan.params, gait_fields(session.robot), start_gait(session.robot)
+            self.server,
+            plan.params,
+            gait_fields(session.robot),
+            start_gait(session.robot),
+            self.tabs.design,
         )
-        self.playback = build_playback_controls(self.server, active.params.period_s)
-        self.presets = build_preset_controls(self.server, list_presets(self._robot_key()))
-        self.charts = build_charts(self.server, sample_cycle(active.params, session.robot))
+        with self.tabs.design:
+            self.playback = build_playback_controls(self.server, active.params.period_s)
+            self.presets = build_preset_controls(self.server, list_presets(self._robot_key()))
+            self.charts = build_charts(self.server, sample_cycle(active.params, session.robot))
         # The page is served from here on; what draws or builds a robot imports trimesh and
         # yourdfpy (seconds on a small machine), so it is imported now, not with this module.
         try:
@@ -176,16 +183,19 @@ class Designer:
             checkpoint()
             self.scene = RobotScene(self.server, session.robot)
             checkpoint()
-            self.robot_panel = RobotPanel(self.server, session, self.settings)
-            self.drive = DrivePanel(
-                self.server, session, self.settings, on_view_change=self._on_drive_view_change
-            )
+            self.robot_panel = RobotPanel(self.server, session, self.settings, self.tabs.robot)
+            with self.tabs.drive:
+                self.drive = DrivePanel(
+                    self.server, session, self.settings, on_view_change=self._on_drive_view_change
+                )
             checkpoint()
-            self.physics = PhysicsPanel(self.server, session)
-            self.tune = TunePanel(
-                self.server, session, self.physics, self._robot_key, self._on_tuned_preset
-            )
-            self.robot_model = RobotModelPanel(self.server, session)
+            with self.tabs.physics:
+                self.physics = PhysicsPanel(self.server, session)
+                self.tune = TunePanel(
+                    self.server, session, self.physics, self._robot_key, self._on_tuned_preset
+                )
+            with self.tabs.robot:
+                self.robot_model = RobotModelPanel(self.server, session)
             checkpoint()
         except BaseException:
             self.server.stop()

@@ -1,6 +1,8 @@
-"""The designer's Robot and Calibration panels, and the big Stop button.
+"""The designer's Servo link and Calibration panels, and the big Stop button.
 
-Robot: backend and port (pyserial's port list, or a device path or a pyserial URL that
+The Stop button sits above the designer's tabs (``app.ui.tabs``), the panels in the tab given.
+
+Servo link: backend and port (pyserial's port list, or a device path or a pyserial URL that
 ``app.access.ports`` allows: no network connection beyond loopback unless the server was started
 with ``--allow-network-ports``), baud rate, or a PCA9685's I2C bus, address, PWM frequency and
 OE GPIO; connect and disconnect, one-click "Upload & play N cycles" with a progress bar, and
@@ -41,6 +43,7 @@ from app.servo.pca9685_counts import prescale_for
 from app.servo.streamer import StreamError, StreamState
 from app.ui.fast_urdf import add_robot_urdf, remove_urdf
 from app.ui.frame_poses import send_positions
+from app.ui.tabs import RELAX_ORDER, STOP_ORDER
 
 if TYPE_CHECKING:  # viser does not re-export the type its add_progress_bar returns
     from viser._gui_handles import GuiProgressBarHandle
@@ -97,15 +100,22 @@ def build_stop_button(
     server: viser.ViserServer,
 ) -> tuple[viser.GuiButtonHandle, viser.GuiCheckboxHandle]:
     stop = server.gui.add_button(
-        "STOP servos", color="red", icon=viser.Icon.HAND_STOP, hint="Emergency stop", order=-100
+        "STOP servos",
+        color="red",
+        icon=viser.Icon.HAND_STOP,
+        hint="Emergency stop",
+        order=STOP_ORDER,
     )
-    relax = server.gui.add_checkbox("Relax servos on stop", False, order=-99)
+    relax = server.gui.add_checkbox("Relax servos on stop", False, order=RELAX_ORDER)
     return stop, relax
 
 
-def build_robot_controls(server: viser.ViserServer, choice: LinkChoice) -> RobotControls:
+def build_robot_controls(
+    server: viser.ViserServer, choice: LinkChoice, tab: viser.GuiTabHandle
+) -> RobotControls:
+    """The Stop button above the tabs, the Servo link folder in ``tab``."""
     stop, relax = build_stop_button(server)
-    with server.gui.add_folder("Robot"):
+    with tab, server.gui.add_folder("Servo link"):
         backend = server.gui.add_dropdown(
             "Backend",
             BACKEND_KINDS,
@@ -186,16 +196,23 @@ def _stream_markdown(status: ControllerStatus) -> str:
 
 
 class RobotPanel:
-    """The Robot and Calibration panels wired to ``session.servo``."""
+    """The Servo link and Calibration panels, in ``tab``, wired to ``session.servo``."""
 
-    def __init__(self, server: viser.ViserServer, session: Session, settings: ApiSettings) -> None:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        session: Session,
+        settings: ApiSettings,
+        tab: viser.GuiTabHandle,
+    ) -> None:
         self.server = server
         self.session = session
         self.settings = settings
-        self.robot = build_robot_controls(server, session.servo.link_choice)
-        self.calibration = build_calibration_controls(
-            server, session.servo.servo_map.joints[JOINT_NAMES[0]].neutral_us
-        )
+        self.robot = build_robot_controls(server, session.servo.link_choice, tab)
+        with tab:
+            self.calibration = build_calibration_controls(
+                server, session.servo.servo_map.joints[JOINT_NAMES[0]].neutral_us
+            )
         self.ghost_base = server.scene.add_frame("/sim_robot", show_axes=False)
         self.ghost = add_robot_urdf(
             server, session.robot, "/sim_robot", mesh_color_override=SIM_GHOST_COLOR
@@ -253,7 +270,7 @@ class RobotPanel:
         c.save.on_click(lambda _: self._save())
 
     def refuse(self, message: str) -> None:
-        """Show a refusal or an error until the user's next action in the Robot panel (the
+        """Show a refusal or an error until the user's next action in the Servo link panel (the
         status below it is rewritten ten times a second)."""
         self.robot.notice.content = message
 
