@@ -465,7 +465,7 @@ def test_the_designer_answers_no_foreign_host_on_its_page_websocket_or_stop():
         assert session.params.stride_m == 0.1
 
 
-# --- the serial port rule, at the API and in the Robot panel ----------------------------------
+# --- the serial port rule, at the API and in the Servo link panel ---------------------------------
 
 
 @contextmanager

@@ -1,4 +1,4 @@
-"""The Robot panel's "Export firmware" button in real headless Chromium: the page downloads the
+"""The Servo link panel's "Export firmware" button in real headless Chromium: the page downloads the
 Arduino + PCA9685 sketch as a zip whose gait header is the plan's, through the same export that
 ``trotter export --format arduino`` writes; an infeasible plan downloads nothing and says why."""
 

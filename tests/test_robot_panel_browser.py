@@ -1,4 +1,4 @@
-"""The Robot panel in real headless Chromium: upload to the sim controller, then press Stop."""
+"""The Servo link panel in real headless Chromium: upload to the sim controller, then press Stop."""
 
 from __future__ import annotations
 

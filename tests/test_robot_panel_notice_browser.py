@@ -1,4 +1,4 @@
-"""The Robot panel in real headless Chromium: a refusal stays on screen until the user acts
+"""The Servo link panel in real headless Chromium: a refusal stays on screen until the user acts
 (the status below it is rewritten ten times a second), "Relax servos on stop" relaxes the
 servos, and an unplugged device is reported and can be reconnected.
 

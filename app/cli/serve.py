@@ -66,12 +66,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_link_choice_arguments(parser: argparse.ArgumentParser) -> None:
-    """The link the Robot panel offers first: it connects only when the user clicks Connect."""
+    """The link the Servo link panel offers first: it connects only when the user clicks Connect."""
     from app.cli.servo import add_pca9685_arguments
     from app.servo.controller import BACKEND_KINDS, DEFAULT_BAUD
 
     group = parser.add_argument_group(
-        "servo link", "preselect the Robot panel's backend and its settings (Connect is a click)"
+        "servo link",
+        "preselect the Servo link panel's backend and its settings (Connect is a click)",
     )
     group.add_argument("--backend", choices=BACKEND_KINDS, default="sim", help="the backend")
     group.add_argument("--servo-port", help="serial backends: device, COM port or pyserial URL")
