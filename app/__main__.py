@@ -7,7 +7,7 @@ import sys
 
 from app.core import signals
 
-# The commands other than serve, the default (app.cli's parser; tests/test_cli_help.py checks).
+# The commands other than serve, the default (app.cli's parser; tests/unit/cli/test_help.py checks).
 NOT_SERVE = ("plan", "simulate", "ports", "upload", "export", "drive", "robot", "tune")
 
 

@@ -10,9 +10,14 @@ from pathlib import Path
 
 import pytest
 
-from tests.browser_tracking import ClosingBrowser, chromium_processes, open_contexts, renderers
-from tests.ci import skip_unless_ci
-from tests.waiting import wait_until
+from tests.support.browser_tracking import (
+    ClosingBrowser,
+    chromium_processes,
+    open_contexts,
+    renderers,
+)
+from tests.support.ci import skip_unless_ci
+from tests.support.waiting import wait_until
 
 # As in a terminal: a shell that starts the tests in the background (CI may) leaves Ctrl-C
 # ignored, and every `trotter` a test starts would inherit that and ignore the test's Ctrl-C.
@@ -124,7 +129,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 @pytest.fixture
 def session(tmp_path: Path):
     """A fresh session, sim connected, whose ``save_servo_map`` writes under ``tmp_path``."""
-    from tests.api_helpers import session_in
+    from tests.support.api_helpers import session_in
 
     session = session_in(tmp_path / "robot")
     yield session

@@ -11,7 +11,7 @@ that ``BaseHTTPMiddleware`` hands on replays ``_body`` to the route when it is s
 ``BaseHTTPMiddleware`` that does what the guard does and raises ``RequestBodyUnsupportedError``
 if the route behind it does not get the body: a Starlette upgrade that moved the cache fails the
 API's start loudly instead of handing every chunked request on empty
-(``tests/test_request_body.py``).
+(``tests/unit/api/test_request_body.py``).
 """
 
 from __future__ import annotations

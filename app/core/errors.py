@@ -15,7 +15,7 @@ Every exception class in ``app`` derives from ``TrotterError`` and keeps its bui
   moved what the designer hooks.
 
 A new exception class derives from ``UserError`` or ``HardwareError`` when it is one of those,
-else from ``TrotterError``; tests/test_errors.py checks it.
+else from ``TrotterError``; tests/project/test_errors.py checks it.
 """
 
 from __future__ import annotations

@@ -196,7 +196,8 @@ class Pca9685(Protocol):
 class Pca9685Decoder:
     """Reads ``encode_frame``'s messages as the chip's LED registers (auto-increment on) and
     reports each message's complete channels as Targets, and full-off as Relax. For the
-    ``sim`` backend; the register-exact model the tests use is ``tests/pca9685_emulator.py``."""
+    ``sim`` backend; the register-exact model the tests use is
+    ``tests/support/pca9685_emulator.py``."""
 
     def __init__(self, step_us: float) -> None:
         self.step_us = step_us

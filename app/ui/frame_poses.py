@@ -8,7 +8,8 @@ comparison once for all frames, then update each moved handle's stored value and
 
 That path uses viser internals (``handle._impl`` and its scene API's ``_queue_scene_message``);
 when they are missing (another viser version) it falls back to the public setters, so behaviour
-never changes, only speed. ``tests/test_frame_poses.py`` checks both paths send the same messages.
+never changes, only speed. ``tests/unit/ui/test_frame_poses.py`` checks both paths send the same
+messages.
 """
 
 from __future__ import annotations

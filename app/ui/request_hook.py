@@ -11,7 +11,7 @@ restored. A lock keeps two designers from starting at once.
 
 If a viser upgrade starts its server some other way, the guard would silently never run:
 instead the new server is stopped and ``RequestGuardMissingError`` raised, so the designer never
-runs unguarded (and ``tests/test_designer_origin.py`` fails on such an upgrade).
+runs unguarded (and ``tests/unit/ui/test_designer_origin.py`` fails on such an upgrade).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ the scale and the yourdfpy model. ``ViserUrdf`` has no public way to get them; i
 ``read_urdf_drawing`` reads them all once, as each robot is drawn (first at the designer's
 start), and raises ``ViserUrdfUnsupportedError`` naming viser's version if an upgrade moved any
 of them, so the designer fails loudly instead of drawing a robot that does not move
-(``tests/test_urdf_internals.py``).
+(``tests/unit/ui/test_urdf_internals.py``).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ so sending the stored value once more from there makes every page show what the 
 viser has no public way to send a value that it believes unchanged (its setter skips it), so
 this reaches into ``handle._impl``. ``check_value_resend`` runs at the designer's start and
 raises ``ValueResendUnsupportedError`` if a viser upgrade moved any of it, so the designer
-fails loudly instead of leaving pages out of step (``tests/test_value_resend.py``).
+fails loudly instead of leaving pages out of step (``tests/unit/ui/test_value_resend.py``).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ of its own that runs the event loop (``ViserServer.get_event_loop()``): the thre
 that appears in ``threading.enumerate()`` while the server starts, confirmed by running a call
 on that loop. If a viser upgrade starts no thread, more than one, or runs its loop elsewhere,
 the server is stopped and ``ViserThreadNotFoundError`` raised: the designer fails loudly
-instead of giving real-time priority to the wrong thread (``tests/test_viser_thread.py``).
+instead of giving real-time priority to the wrong thread (``tests/unit/ui/test_viser_thread.py``).
 """
 
 from __future__ import annotations

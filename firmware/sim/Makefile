@@ -1,4 +1,4 @@
-# The simavr harness for the firmware tests (tests/test_firmware.py builds it the same way).
+# The simavr harness for the firmware tests (tests/integration/test_firmware.py builds it so).
 #   make -C firmware/sim BUILD=/tmp/trotter-sim
 BUILD ?= build
 CFLAGS ?= -O2 -Wall -Wextra -Werror

@@ -14,7 +14,7 @@ import websockets.asyncio.server
 from app.core.realtime import is_realtime
 from app.ui.designer import PLAYBACK_HZ
 from tests.bench.report import percentile_ms
-from tests.browser_helpers import slider_thumb, wait_until
+from tests.support.browser_helpers import slider_thumb, wait_until
 
 
 def interval_stats(times_s: np.ndarray) -> tuple[float, float, float]:

@@ -7,7 +7,7 @@ on the command line collects it all the same:
 
 Targets: >= 10 M leg solutions per second on one core, for the paper's fast path and for the
 general leg (issue 12), measured in the same run on the paper robot's targets and on a synthetic
-robot with every offset (tests/urdf_factory.py, ANYmal-like); plan() of 100 keyframes under
+robot with every offset (tests/support/urdf_factory.py, ANYmal-like); plan() of 100 keyframes under
 1 ms median; >= 1000x faster per target than scipy.optimize.least_squares on the same targets.
 The figures are printed as a table and written to tests/bench/results/core.json.
 """
@@ -40,7 +40,7 @@ from app.model.kinematics import (  # noqa: E402
 )
 from app.model.robot import LEG_SIGN_Y, Robot, default_robot, load_robot  # noqa: E402
 from app.planning.gait import GaitParams, plan  # noqa: E402
-from tests.urdf_factory import SYNTHETIC_ROBOTS, knee_bend_rad, write_robot  # noqa: E402
+from tests.support.urdf_factory import SYNTHETIC_ROBOTS, knee_bend_rad, write_robot  # noqa: E402
 
 IK_LEG_TARGETS = 1_000_000
 IK_RUNS = 7

@@ -24,7 +24,7 @@ from tests.bench.designer_probe import (
     wire_stats,
 )
 from tests.bench.report import percentile_ms, report
-from tests.browser_helpers import open_designer, running_designer
+from tests.support.browser_helpers import open_designer, running_designer
 
 SLIDER_MOVES = 200
 PLAYBACK_SECONDS = 10.0

@@ -26,7 +26,7 @@ from app.planning.drive_planner import DriveCommand
 from app.runtime.session import Session
 from app.servo.controller import ServoController
 from tests.bench.report import percentile_ms, report
-from tests.servo_emulator import PtyEmulator
+from tests.support.servo_emulator import PtyEmulator
 
 TRIALS = 30
 SETTLE_S = 1.4  # one cycle (1 s) plus the ramp between the two commands, and some

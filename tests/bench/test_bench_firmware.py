@@ -11,7 +11,7 @@ Run: ``uv run pytest tests/bench/test_bench_firmware.py --bench -s``
    simavr sends each line at 115200 baud and the board moves at its CR, so an interval also
    holds the difference of two lines' wire times (a 4-byte longer line lands 347 µs later,
    0.7 % of 50 ms, as on a real SSC-32): the figures are given raw and less that difference.
-3. Baseline, same run: the same stream to the SSC-32 pty emulator (tests/servo_emulator.py),
+3. Baseline, same run: the same stream to the SSC-32 pty emulator (tests/support/servo_emulator.py),
    intervals at the emulator. The live figures are the baseline's plus the simulated board.
    Target for both: p99 within 0.5 % of the interval.
 """
@@ -31,8 +31,8 @@ from app.servo.calibration import default_servo_map, validate_plan
 from app.servo.protocols import get_protocol, wire_time_s
 from app.servo.streamer import Streamer
 from tests.bench.report import report
-from tests.firmware_sim import build_harness, compile_avr, live_sim, run_sim
-from tests.servo_emulator import PtyEmulator
+from tests.support.firmware_sim import build_harness, compile_avr, live_sim, run_sim
+from tests.support.servo_emulator import PtyEmulator
 
 PLAN = plan()
 FRAMES = validate_plan(PLAN, default_servo_map())

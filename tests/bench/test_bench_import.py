@@ -20,7 +20,7 @@ import yourdfpy
 
 from app.robot_import import import_urdf
 from tests.bench.report import report
-from tests.urdf_samples import XACRO_FOOT, XACRO_LEGS, Sample
+from tests.support.urdf_samples import XACRO_FOOT, XACRO_LEGS, Sample
 
 RUNS = 15
 TARGET_S = 1.0

@@ -27,7 +27,7 @@ from app.runtime.session import Session
 from app.ui.scene import loop_cycles
 from tests.bench.designer_probe import interval_stats, slider_latency
 from tests.bench.report import percentile_ms, report
-from tests.browser_helpers import open_designer, running_designer, wait_until
+from tests.support.browser_helpers import open_designer, running_designer, wait_until
 
 WINDOW_S = 8.0
 CALLS = 2000

@@ -50,7 +50,7 @@ import pytest
 
 from app.model.robot import DEFAULT_ROBOT_DIR
 from tests.bench.report import RESULTS_DIR
-from tests.viser_client import SceneWatcher, visual_count
+from tests.support.viser_client import SceneWatcher, visual_count
 
 RUNS = 7
 TARGET_PLAN_S = 1.0

@@ -28,8 +28,8 @@ from app.planning.gait import GaitParams
 from app.planning.presets import load_preset_file
 from app.tuning.evaluate import Candidate, Evaluation, evaluate_gait
 from app.tuning.spec import TuningSpec, make_spec
-from tests.test_cli import run_main
-from tests.test_default_gait import PUPPER, SPOT
+from tests.unit.cli.test_plan import run_main
+from tests.unit.planning.test_default_gait import PUPPER, SPOT
 
 RESULTS = Path(__file__).parent / "results"
 FULL_BUDGET_S = 240.0

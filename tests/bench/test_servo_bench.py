@@ -41,8 +41,8 @@ from app.servo.calibration import (
 )
 from app.servo.protocols import PROTOCOLS, get_protocol, wire_time_s
 from app.servo.streamer import Streamer, StreamState, encode_all
-from tests.servo_emulator import PtyEmulator
-from tests.test_upload_stalls import TIMING, upload_on_a_terminal
+from tests.integration.test_upload_stalls import TIMING, upload_on_a_terminal
+from tests.support.servo_emulator import PtyEmulator
 
 FRAMES = 1000
 RATE_HZ = 50.0
@@ -257,7 +257,7 @@ def test_pca9685_frame_timing_next_to_the_ssc32_pty_stream():
     jitter is at the device, on the interval grid. Targets as above: p99 < 1 ms, |drift| < 1 ms.
     """
     from app.servo.pca9685_backend import Pca9685Backend
-    from tests.pca9685_emulator import Pca9685Emulator
+    from tests.support.pca9685_emulator import Pca9685Emulator
 
     interval = 1.0 / RATE_HZ
     servo_map = default_servo_map()

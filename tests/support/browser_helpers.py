@@ -1,0 +1,90 @@
+"""Helpers to drive the viser designer page in Playwright, and to start a designer."""
+
+from __future__ import annotations
+
+import socket
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+
+from app.runtime.session import Session
+from app.ui.designer import Designer
+from tests.support.waiting import PAGE_TIMEOUT_MS
+from tests.support.waiting import (
+    STATE_TIMEOUT_S as STATE_TIMEOUT_S,  # tests import the waits from here
+)
+from tests.support.waiting import wait_until as wait_until
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@contextmanager
+def running_designer(session: Session | None = None, **options) -> Iterator[Designer]:
+    designer = Designer(session or Session(), host="127.0.0.1", port=free_port(), **options)
+    try:
+        yield designer
+    finally:
+        designer.stop()
+
+
+def open_designer(browser, designer: Designer, width: int = 900, height: int = 640):
+    page = browser.new_page(viewport={"width": width, "height": height})
+    page.set_default_timeout(PAGE_TIMEOUT_MS)
+    page.goto(designer.url)
+    page.get_by_text("Stride (cm)", exact=True).wait_for()
+    return page
+
+
+# Each tab of the designer (app.ui.tabs) and the folders built in it, top to bottom.
+TAB_FOLDERS = {
+    "Design": ("Gait", "Playback", "Presets", "Charts"),
+    "Robot and servos": ("Servo link", "Calibration", "Robot model"),
+    "Physics and tuning": ("Physics check", "Tune"),
+    "Drive": ("Drive",),
+}
+
+
+def folder_title(page, title: str):
+    """A folder's title, not the tab label of the same text (the Drive tab's Drive folder)."""
+    return page.locator(
+        f'xpath=//*[normalize-space(text())="{title}"][not(ancestor-or-self::*[@role="tab"])]'
+    )
+
+
+def open_tab(page, label: str) -> None:
+    """Open the designer's tab ``label``: only the open tab's controls are on the page. Waits
+    until the tab is the selected one and its first folder is shown."""
+    page.get_by_role("tab", name=label, exact=True).click()
+    page.locator(f'[role="tab"][title="{label}"][aria-selected="true"]').wait_for()
+    folder_title(page, TAB_FOLDERS[label][0]).wait_for()
+
+
+def slider_root(page, label: str):
+    """The Mantine slider that a viser label names (``<label for=id>`` → ``#id``)."""
+    target = page.locator("label", has_text=label).first.get_attribute("for")
+    return page.locator(f'[id="{target}"]')
+
+
+def slider_thumb(page, label: str):
+    return slider_root(page, label).locator('[role="slider"]')
+
+
+def slider_value(page, label: str) -> float:
+    return float(slider_thumb(page, label).get_attribute("aria-valuenow"))
+
+
+def canvas_is_rendered(png_bytes: bytes) -> tuple[bool, str]:
+    """A rendered 3D view has many colours and real contrast; a blank one has neither."""
+    import io
+
+    from PIL import Image
+
+    image = np.asarray(Image.open(io.BytesIO(png_bytes)).convert("RGB")).astype(float)
+    colours = len(np.unique(image.reshape(-1, 3).astype(np.uint8), axis=0))
+    spread = float(image.std())
+    return colours > 200 and spread > 8.0, f"{colours} colours, std {spread:.1f}"
