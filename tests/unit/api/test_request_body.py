@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 import starlette
@@ -20,7 +21,10 @@ from app.runtime.session import Session
 
 
 def test_a_body_the_guard_read_reaches_the_route_on_this_starlette():
-    assert asyncio.run(request_body._body_the_route_got()) == PROBE_BODY
+    # On a thread of its own, as the check runs it: an earlier test may leave a loop running here.
+    with ThreadPoolExecutor(1) as pool:
+        got = pool.submit(asyncio.run, request_body._body_the_route_got()).result()
+    assert got == PROBE_BODY
     check_body_handed_on.__wrapped__()  # uncached: the check itself runs
 
 
