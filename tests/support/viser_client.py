@@ -80,6 +80,9 @@ def try_to_set(
             subprotocols=[SUBPROTOCOL],  # type: ignore[list-item]
             additional_headers=headers,
             open_timeout=10,
+            # Read every frame as it comes: with a bounded queue the scene's stream fills it, the
+            # server's close frame is never read, and each close waits out its 10 s timeout.
+            max_queue=None,
         )
     except InvalidStatus as exc:
         attempt.status = exc.response.status_code
@@ -153,7 +156,12 @@ class SceneWatcher:
     def _watch(self) -> None:
         while not self._stop.is_set():
             try:
-                connection = connect(self.url, subprotocols=[SUBPROTOCOL], open_timeout=2)  # type: ignore[list-item]
+                connection = connect(
+                    self.url,
+                    subprotocols=[SUBPROTOCOL],  # type: ignore[list-item]
+                    open_timeout=2,
+                    max_queue=None,  # as in try_to_set: the close frame is read at once
+                )
             except OSError:
                 time.sleep(0.005)
                 continue
