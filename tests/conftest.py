@@ -119,11 +119,21 @@ def _no_browser_left_open(request: pytest.FixtureRequest) -> Iterator[None]:
         pytest.fail(f"{request.node.nodeid} left Chromium open: {'; '.join(left)}")
 
 
+LONG_FOLDERS = frozenset({"browser", "integration"})
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """A test that drives Chromium is a browser test, marked or not (``-m browser``)."""
+    """A test that drives Chromium is a browser test, marked or not (``-m browser``). The long
+    ones (browser and integration tests) run first, so that with ``--dist worksteal`` the short
+    ones fill in around them instead of one long test finishing the run alone."""
     for item in items:
         if {"chromium", "shared_chromium"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.browser)
+    items.sort(
+        key=lambda item: (
+            not (LONG_FOLDERS & set(item.path.parts)) and "browser" not in item.keywords
+        )
+    )
 
 
 @pytest.fixture
