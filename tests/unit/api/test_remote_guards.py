@@ -33,13 +33,14 @@ def remote(tmp_path):
 
 
 @ANYONE
-def test_stop_ends_a_stream_without_the_token(remote, headers):
+@pytest.mark.parametrize("stop", ["/api/servo-link/stop", "/api/robot/stop"])  # and its first name
+def test_stop_ends_a_stream_without_the_token(remote, headers, stop):
     session, client = remote
     assert client.post(
         "/api/servo-link/upload", json={"cycles": None}, headers=bearer(TOKEN)
     ).is_success
     wait_until(lambda: session.servo.status().stream.frames_sent > 0, what="streaming")
-    reply = client.post("/api/servo-link/stop", json={"relax": False}, headers=headers)
+    reply = client.post(stop, json={"relax": False}, headers=headers)
     assert reply.status_code == 200, reply.text
     assert reply.json()["state"] == "stopped"
     assert session.servo.status().stream.state is StreamState.STOPPED
@@ -102,21 +103,9 @@ def test_the_first_servo_link_names_keep_the_token_rule(remote, route):
     assert reply.status_code == 200, reply.text
 
 
-@ANYONE
-def test_the_first_stop_name_still_stops_without_the_token(remote, headers):
-    session, client = remote
-    assert client.post(
-        "/api/servo-link/upload", json={"cycles": None}, headers=bearer(TOKEN)
-    ).is_success
-    wait_until(lambda: session.servo.status().stream.frames_sent > 0, what="streaming")
-    reply = client.post("/api/robot/stop", json={"relax": False}, headers=headers)
-    assert reply.status_code == 200, reply.text
-    assert session.servo.status().stream.state is StreamState.STOPPED
-    assert client.get("/api/robot").json() == client.get("/api/servo-link").json()
-
-
 def test_the_first_names_are_aliases_out_of_the_schema(remote):
     _, client = remote
+    assert client.get("/api/robot").json() == client.get("/api/servo-link").json()
     paths = client.get("/openapi.json").json()["paths"]
     assert {"/api/servo-link", "/api/servo-link/stop", "/api/servo-link/relax"} <= set(paths)
     assert not [
