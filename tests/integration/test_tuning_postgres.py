@@ -143,7 +143,12 @@ def test_two_processes_share_one_study_on_postgresql(postgres_url):
     for worker, (out, err) in zip(workers, results, strict=True):
         assert worker.returncode == 0, out + err
         assert "study 'shared' in postgresql://postgres@127.0.0.1" in out
-    trials = optuna.load_study(study_name="shared", storage=postgres_url).get_trials()
+    every_trial = optuna.load_study(study_name="shared", storage=postgres_url).get_trials()
+    # A suggested start that the study's creator queued may be left waiting when the other
+    # process asked first: queued, never run, and no trial of the four.
+    waiting = [t for t in every_trial if t.state is TrialState.WAITING]
+    assert all(t.user_attrs.get("suggested") for t in waiting), waiting
+    trials = [t for t in every_trial if t.state is not TrialState.WAITING]
     assert len(trials) == 4
     assert {t.state for t in trials} <= {TrialState.COMPLETE, TrialState.PRUNED}
     by_process = {t.user_attrs["worker"] for t in trials}
