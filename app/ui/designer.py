@@ -166,7 +166,7 @@ class Designer:
         try:
             checkpoint()
             from app.ui.panels.drive import DrivePanel
-            from app.ui.panels.servo_link import RobotPanel
+            from app.ui.panels.servo_link import ServoLinkPanel
 
             checkpoint()
             from app.ui.panels.physics import PhysicsPanel  # trimesh, the longest import
@@ -181,7 +181,9 @@ class Designer:
             checkpoint()
             self.scene = RobotScene(self.server, session.robot)
             checkpoint()
-            self.robot_panel = RobotPanel(self.server, session, self.settings, self.tabs.robot)
+            self.servo_link_panel = ServoLinkPanel(
+                self.server, session, self.settings, self.tabs.robot
+            )
             with self.tabs.drive:
                 self.drive = DrivePanel(
                     self.server, session, self.settings, on_view_change=self._on_drive_view_change
@@ -291,7 +293,7 @@ class Designer:
 
     def _emergency_stop(self) -> None:
         """The STOP of a browser without the token (the lock page's button)."""
-        panel = getattr(self, "robot_panel", None)  # None while the designer is being built
+        panel = getattr(self, "servo_link_panel", None)  # None while the designer is being built
         if panel is None:
             self.session.stop()
         else:
@@ -400,7 +402,7 @@ class Designer:
     def _show_robot(self, robot: Robot) -> None:
         """Another robot: every drawing of it, its presets and the Robot model panel follow."""
         self.scene.set_robot(robot)
-        self.robot_panel.set_robot(robot)
+        self.servo_link_panel.set_robot(robot)
         self.physics.set_robot(robot)
         self.tune.set_robot(robot)
         self.robot_model.show_robot(robot)
@@ -487,11 +489,11 @@ class Designer:
             self.server.flush()
             # The rest of the tick can wait a millisecond: the robot's pose went out first.
             with self._lock, self.server.atomic():
-                self.robot_panel.draw_ghost(np.asarray(self.scene.base.position))
+                self.servo_link_panel.draw_ghost(np.asarray(self.scene.base.position))
                 params = self._shown_params
                 self.physics.on_tick(self._t_s, loop_cycles(params) * params.period_s)
                 if ticks % CHART_EVERY_TICKS == 0:
-                    self.robot_panel.refresh_status()
+                    self.servo_link_panel.refresh_status()
                     self.drive.refresh()
                     if self.drive.showing_drive:
                         self.scene.show_body_paths(*self.drive.body_paths())

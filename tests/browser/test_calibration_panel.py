@@ -40,7 +40,7 @@ def test_nudge_save_and_the_pose_buttons(chromium, tmp_path):
     with PtyEmulator("ssc32", range(12)) as emulator, running_designer(session) as designer:
         designer.set_playing(False)  # the page loads faster with the robot standing
         session.servo.connect("ssc32", emulator.path)
-        calibration = designer.robot_panel.calibration
+        calibration = designer.servo_link_panel.calibration
         page = open_designer(chromium, designer)
         open_tab(page, "Robot and servos")
         page.get_by_text("Calibration", exact=True).click()

@@ -36,7 +36,7 @@ def test_export_firmware_downloads_the_sketch_of_the_current_plan(chromium, tmp_
             assert any(name.endswith(f"{SKETCH_NAME}.ino") for name in got.namelist())
             for name in want.namelist():
                 assert got.read(name) == want.read(name), name
-        notice = designer.robot_panel.robot.notice
+        notice = designer.servo_link_panel.robot.notice
         wait_until(lambda: "Exported" in notice.content, what="the export notice")
 
         # An infeasible plan: nothing is exported, and the page says why.

@@ -47,7 +47,7 @@ def connect_in_page(page, designer, backend: str, port: str) -> None:
     box = text_input(page, "Port (device or pyserial URL)")
     box.fill(port)
     box.press("Enter")
-    panel = designer.robot_panel.robot
+    panel = designer.servo_link_panel.robot
     wait_until(lambda: (panel.backend.value, panel.port.value) == (backend, port), what="fields")
     page.get_by_role("button", name="Connect", exact=True).click()
 
@@ -80,18 +80,18 @@ def test_a_refusal_stays_until_the_next_action(chromium):
 
         # A serial backend without a port: refused before anything is opened, and it stays.
         choose(page, "Backend", "ssc32")
-        wait_until(lambda: designer.robot_panel.robot.backend.value == "ssc32", what="ssc32")
+        wait_until(lambda: designer.servo_link_panel.robot.backend.value == "ssc32", what="ssc32")
         page.get_by_role("button", name="Connect", exact=True).click()
         assert_stays(page, designer, "Not connected: choose a serial port or type one")
         assert page.get_by_text("Not started: not connected").count() == 0  # replaced
 
         # The next action clears it: connecting the sim works and the notice goes.
         choose(page, "Backend", "sim")
-        wait_until(lambda: designer.robot_panel.robot.backend.value == "sim", what="sim")
+        wait_until(lambda: designer.servo_link_panel.robot.backend.value == "sim", what="sim")
         page.get_by_role("button", name="Connect", exact=True).click()
         wait_until(lambda: session.servo.connected, what="the sim connected")
         page.get_by_text("Not connected: choose").wait_for(state="detached")
-        assert designer.robot_panel.robot.notice.content == ""
+        assert designer.servo_link_panel.robot.notice.content == ""
         page.close()
 
 
@@ -104,7 +104,7 @@ def test_stop_with_relax_on_relaxes_every_servo(chromium):
         connect_in_page(page, designer, "ssc32", emulator.path)
         wait_until(lambda: session.servo.connection().port == emulator.path, what="connected")
         page.get_by_text("Relax servos on stop").click()
-        wait_until(lambda: designer.robot_panel.robot.relax_on_stop.value, what="relax on")
+        wait_until(lambda: designer.servo_link_panel.robot.relax_on_stop.value, what="relax on")
         page.get_by_role("button", name="Upload & play").click()
         assert emulator.wait_frames(3, timeout_s=STATE_TIMEOUT_S)
         assert emulator.relaxes == []

@@ -16,7 +16,7 @@ def test_upload_to_sim_then_stop_from_the_page(chromium):
     with running_designer(session) as designer:
         page = open_designer(chromium, designer)
         open_tab(page, "Robot and servos")
-        designer.robot_panel.robot.cycles.value = 200  # long enough to be stopped mid-stream
+        designer.servo_link_panel.robot.cycles.value = 200  # long enough to be stopped mid-stream
         page.get_by_role("button", name="Upload & play").click()
         wait_until(lambda: session.servo.status().stream.frames_sent >= 3, what="frames streaming")
         stream = session.servo.status().stream

@@ -362,7 +362,7 @@ def test_the_robot_panel_exports_the_firmware_zip():
 
     session = Session()
     with running_designer(session) as designer:
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         data = panel.export_firmware(None)
         assert data is not None
         assert _zip_files(data) == export_sketch(session.plan, session.servo.servo_map).files

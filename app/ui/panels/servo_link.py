@@ -199,7 +199,7 @@ def _stream_markdown(status: ControllerStatus) -> str:
     return "  \n".join(lines)
 
 
-class RobotPanel:
+class ServoLinkPanel:
     """The Servo link and Calibration panels, in ``tab``, wired to ``session.servo``."""
 
     def __init__(

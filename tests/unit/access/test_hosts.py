@@ -538,7 +538,7 @@ def test_the_flag_lets_the_api_open_a_port_on_another_host(tmp_path):
 def test_the_robot_panel_refuses_a_network_port_in_its_notice():
     session = Session()
     with running_designer(session) as designer:
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         panel.robot.backend.value = "ssc32"
         panel.robot.port.value = "socket://10.0.0.7:4000"
         assert panel.connect() is False

@@ -95,7 +95,7 @@ def test_api_502_keeps_the_sim_link_and_reports_last_error(client: TestClient, s
 def test_the_designer_shows_the_failed_connect_and_keeps_the_sim(tmp_path):
     session = Session()
     with running_designer(session) as designer:
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         panel.robot.backend.value = "maestro"
         panel.robot.port.value = str(tmp_path / "nothing")
         assert panel.connect() is False

@@ -159,7 +159,7 @@ def test_the_designer_refuses_the_map_naming_joint_and_field_and_sends_nothing(t
     session = session_in(tmp_path / "robot")
     _break_lx16a_map(session)
     with PtyEmulator("lx16a", range(1, 13)) as emulator, running_designer(session) as designer:
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         panel.robot.backend.value = "lx16a"
         panel.robot.port.value = emulator.path
         assert panel.connect() is False

@@ -449,7 +449,7 @@ def test_the_robot_panel_offers_the_preselected_pca9685_and_shows_its_step():
     session = Session(servo=ServoController(i2c_bus_factory=chip.factory))
     session.servo.link_choice = LinkChoice("pca9685", pca9685=Pca9685Settings(1, 0x41, 60.0))
     with running_designer(session) as designer:
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         assert panel.robot.backend.value == "pca9685"
         assert panel.robot.i2c_address.value == "0x41" and panel.robot.pwm_frequency.value == 60
         assert panel.calibration.step.content == ""  # the sim has no step to show

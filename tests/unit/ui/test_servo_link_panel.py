@@ -26,7 +26,7 @@ def test_panel_refuses_remote_hardware_and_keeps_the_sim_link():
     session = Session()
     with running_designer(session) as designer:
         designer.settings.host = "0.0.0.0"
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         panel.robot.backend.value = "ssc32"
         panel.robot.port.value = "/dev/ttyUSB0"
         assert panel.connect() is False
@@ -37,7 +37,7 @@ def test_panel_refuses_remote_hardware_and_keeps_the_sim_link():
 def test_panel_upload_refuses_an_infeasible_gait_without_sending():
     session = Session()
     with running_designer(session) as designer:
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         session.update(swing_height_m=0.08)
         assert panel.upload() is False
         assert "refused" in panel.robot.notice.content and "frame" in panel.robot.notice.content
@@ -47,7 +47,7 @@ def test_panel_upload_refuses_an_infeasible_gait_without_sending():
 def test_panel_upload_and_stop():
     session = Session()
     with running_designer(session) as designer:
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         panel.robot.cycles.value = 2
         assert panel.upload() is True
         wait_until(lambda: session.servo.status().stream.frames_sent > 2, 10, "streaming")
@@ -58,7 +58,7 @@ def test_panel_upload_and_stop():
 def test_calibration_nudge_moves_the_servo_and_save_writes_the_map(tmp_path):
     session = Session()
     with running_designer(session) as designer:
-        calibration = designer.robot_panel.calibration
+        calibration = designer.servo_link_panel.calibration
         calibration.joint.value = "RF_knee"
         frames = session.servo.sim_pose().frames
         calibration.neutral.value = 1520
@@ -77,7 +77,7 @@ def test_calibration_nudge_moves_the_servo_and_save_writes_the_map(tmp_path):
 @pytest.mark.parametrize("cycles", [0, 5000])
 def test_panel_refuses_cycles_out_of_range(cycles):
     with running_designer() as designer:
-        panel = designer.robot_panel
+        panel = designer.servo_link_panel
         panel.robot.cycles._impl.value = cycles  # what a crafted client could send
         assert panel.upload() is False
         assert "cycles must be" in panel.robot.notice.content
@@ -88,6 +88,6 @@ def test_panel_refuses_keyframes_faster_than_any_servo():
     with running_designer(session) as designer:
         session.update(stride_m=0.0, swing_height_m=0.0, period_s=0.2, keyframes=100)
         assert session.plan.feasible and session.plan.keyframe_interval_s < 0.005
-        assert designer.robot_panel.upload() is False
-        assert "minimum" in designer.robot_panel.robot.notice.content
+        assert designer.servo_link_panel.upload() is False
+        assert "minimum" in designer.servo_link_panel.robot.notice.content
         assert session.servo.sim_pose().frames == 0
