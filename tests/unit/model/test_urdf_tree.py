@@ -166,7 +166,23 @@ REFUSED = {
 }
 
 
-@pytest.mark.parametrize("body, named", REFUSED.values(), ids=REFUSED.keys())
+# yourdfpy reads these; the reader, shared with the importer, refuses them.
+NOT_A_TREE = {
+    "a joint without a type": (
+        "<joint name='j'><parent link='a'/><child link='b'/></joint>",
+        "joint j: type None is not one of",
+    ),
+    "a moving joint with a zero axis": (
+        "<joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
+        "<axis xyz='0 0 0'/><limit lower='-1' upper='1'/></joint>",
+        "joint j: axis is zero",
+    ),
+}
+
+
+@pytest.mark.parametrize(
+    "body, named", [*REFUSED.values(), *NOT_A_TREE.values()], ids=[*REFUSED, *NOT_A_TREE]
+)
 def test_unreadable_joints_are_one_line_robot_model_errors(tmp_path, body, named):
     path = _urdf_with(tmp_path, body)
     with pytest.raises(RobotModelError) as caught:
@@ -220,28 +236,3 @@ def test_the_importer_refuses_a_second_root_that_planning_reads(tmp_path):
     assert load_joint_tree(path).root == "a"
     with pytest.raises(UrdfTreeError, match="two base links, a and b"):
         tree_from_document(parse_document(path.read_bytes(), path.name), path.name)
-
-
-NOT_A_TREE = {
-    "a joint without a type": (
-        "<joint name='j'><parent link='a'/><child link='b'/></joint>",
-        "joint j: type None is not one of",
-    ),
-    "a moving joint with a zero axis": (
-        "<joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
-        "<axis xyz='0 0 0'/><limit lower='-1' upper='1'/></joint>",
-        "joint j: axis is zero",
-    ),
-}
-
-
-@pytest.mark.parametrize("body, named", NOT_A_TREE.values(), ids=NOT_A_TREE.keys())
-def test_what_is_not_a_robot_tree_is_refused_in_one_line(tmp_path, body, named):
-    # yourdfpy reads these; the reader, shared with the importer, refuses them.
-    path = _urdf_with(tmp_path, body)
-    with pytest.raises(RobotModelError) as caught:
-        load_joint_tree(path)
-    message = str(caught.value)
-    assert message.startswith("robot.urdf: cannot read the URDF (")
-    assert named in message
-    assert "\n" not in message
