@@ -62,6 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="run the playback, websocket and servo stream threads under real-time scheduling "
         "(Linux; root, CAP_SYS_NICE or an rtprio limit; default: on, where permitted)",
     )
+    parser.add_argument(
+        "--paused",
+        action="store_true",
+        help="open the preview paused (Play starts it): without a GPU the browser draws the "
+        "moving robot in software, at about a CPU core",
+    )
     add_link_choice_arguments(parser)
 
 
@@ -217,6 +223,7 @@ def _serve(args: argparse.Namespace) -> int:
                 realtime=args.realtime,
                 on_listening=on_listening,
                 checkpoint=raise_if_interrupted,
+                playing=not args.paused,
             )
         except OSError as exc:
             raise UserError(

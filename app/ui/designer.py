@@ -104,13 +104,19 @@ class Designer:
         realtime: bool = True,
         on_listening: Callable[[int], None] | None = None,
         checkpoint: Callable[[], None] = lambda: None,
+        playing: bool = True,
+        environment_map: bool = True,
     ) -> None:
         """``on_listening(port)`` is called once the page is served on ``port``, before the
         robot's meshes load (trimesh, the slow part of a start): a browser that opens it then
         gets the controls at once and the scene as it is built, as viser sends every tab each
         change. ``checkpoint()`` is called between the parts built after it: an exception it
         raises (a SIGTERM, ``app.cli.common.raise_if_interrupted``) stops the server and is
-        raised on."""
+        raised on. ``playing=False`` opens with the preview paused (a scrub, or Play, moves
+        it): without a GPU each drawn frame of the moving robot costs the browser a core.
+        ``environment_map=False`` leaves out viser's HDRI environment light, which software
+        WebGL takes seconds to prefilter on every page load (the browser tests that do not
+        look at the picture); metal parts then look black."""
         self.session = session
         # Off loopback a token is always made, so the designer is never an open door.
         self.settings = settings or ApiSettings.for_host(host, designer_port=port)
@@ -131,6 +137,8 @@ class Designer:
         self.server.gui.configure_theme(control_width="large", dark_mode=False)
         self.server.initial_camera.position = (0.3, -0.85, 0.45)
         self.server.initial_camera.look_at = (0.3, 0.0, 0.05)
+        if not environment_map:
+            self.server.scene.configure_environment_map(None)
         if on_listening is not None:
             try:
                 on_listening(self.server.get_port())
@@ -140,7 +148,7 @@ class Designer:
         self._lock = threading.RLock()
         self._applying = CodeChanges()
         self._stop = threading.Event()
-        self.playing = True
+        self.playing = playing
         self.speed = 1.0
         self._t_s = 0.0  # playback time within the preview loop
         self.slider_latency_s: deque[float] = deque(maxlen=100_000)
@@ -159,6 +167,7 @@ class Designer:
         )
         with self.tabs.design:
             self.playback = build_playback_controls(self.server, active.params.period_s)
+            self.set_playing(playing)
             self.presets = build_preset_controls(self.server, list_presets(self._robot_key()))
             self.charts = build_charts(self.server, sample_cycle(active.params, session.robot))
         # The page is served from here on; what draws or builds a robot imports trimesh and

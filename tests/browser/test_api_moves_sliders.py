@@ -22,8 +22,7 @@ pytestmark = pytest.mark.browser
 @pytest.fixture
 def served():
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # the page answers faster with the robot standing
+    with running_designer(session, playing=False) as designer:
         api = ApiServer(create_app(session, ApiSettings()), "127.0.0.1", free_port())
         api.start()
         try:

@@ -37,8 +37,10 @@ def test_nudge_save_and_the_pose_buttons(chromium, tmp_path):
     session = session_in(tmp_path / "robot")
     saved = session.servo.robot_dir / SERVO_MAP_FILE
     original = json.loads(saved.read_text())
-    with PtyEmulator("ssc32", range(12)) as emulator, running_designer(session) as designer:
-        designer.set_playing(False)  # the page loads faster with the robot standing
+    with (
+        PtyEmulator("ssc32", range(12)) as emulator,
+        running_designer(session, playing=False) as designer,
+    ):
         session.servo.connect("ssc32", emulator.path)
         calibration = designer.servo_link_panel.calibration
         page = open_designer(chromium, designer)

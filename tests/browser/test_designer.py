@@ -56,7 +56,7 @@ def test_controls_are_present(chromium):
 
 def test_stride_change_in_page_replans_on_server(chromium):
     session = Session()
-    with running_designer(session) as designer:
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer)
         before = session.plan
         thumb = slider_thumb(page, "Stride (cm)")
@@ -76,8 +76,7 @@ def test_stride_change_in_page_replans_on_server(chromium):
 
 def test_tabs_share_state(chromium):
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # three tabs load faster with the robot standing
+    with running_designer(session, playing=False) as designer:
         first = open_designer(chromium, designer)
         second = open_designer(chromium, designer)
         thumb = slider_thumb(first, "Keyframes per cycle")
@@ -204,8 +203,7 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
     """One mirrored knee makes one leg infeasible: the designer must keep drawing the last
     feasible gait, pose for pose, with that leg alone in red, on the server and in the page."""
     session = Session(params=MIRRORED_RF_KNEE)
-    with running_designer(session) as designer:
-        designer.set_playing(False)
+    with running_designer(session, environment_map=True, playing=False) as designer:
         page = open_designer(chromium, designer, width=1280, height=800)
         canvas = page.locator("canvas").first
         canvas.wait_for()
@@ -296,7 +294,7 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
 
 
 def test_screenshot_shows_a_rendered_robot(chromium, tmp_path):
-    with running_designer() as designer:
+    with running_designer(environment_map=True) as designer:  # the designer as users see it
         page = open_designer(chromium, designer, width=1280, height=800)
         canvas = page.locator("canvas").first
         canvas.wait_for()

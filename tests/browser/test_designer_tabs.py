@@ -36,8 +36,7 @@ def _selected(page) -> str | None:
 
 def test_four_tabs_each_with_its_folders_under_stop_and_the_status(chromium):
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # the page loads faster with the robot standing
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer, height=900)
         tabs = page.get_by_role("tab")
         wait_until(lambda: tabs.count() == len(TAB_LABELS), what="the four tabs")
@@ -70,8 +69,7 @@ def test_four_tabs_each_with_its_folders_under_stop_and_the_status(chromium):
 
 def test_stop_on_a_tab_other_than_the_servo_link_stops_the_stream(chromium):
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # the page loads faster with the robot standing
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer)
         open_tab(page, "Drive")
         session.update(source="test", period_s=2.0)

@@ -49,7 +49,7 @@ def _assert_locked(page) -> None:
 @pytest.mark.browser
 def test_token_prompt_refuses_a_wrong_token_and_the_right_one_unlocks(chromium):
     session = Session()
-    with remote_designer(session, token=TOKEN) as designer:
+    with remote_designer(session, token=TOKEN, playing=False) as designer:
         context = chromium.new_context()
         page = _locked_page(context, designer)
         _assert_locked(page)
@@ -95,7 +95,7 @@ def test_token_prompt_refuses_a_wrong_token_and_the_right_one_unlocks(chromium):
 @pytest.mark.browser
 def test_stop_works_for_a_locked_browser(chromium):
     session = Session()
-    with remote_designer(session, token=TOKEN) as designer:
+    with remote_designer(session, token=TOKEN, playing=False) as designer:
         session.update(source="test", period_s=2.0)
         session.upload(None)  # the sim plays until stopped
         wait_until(lambda: session.servo.status().stream.frames_sent > 0, what="streaming")

@@ -18,8 +18,7 @@ pytestmark = pytest.mark.browser
 
 def test_export_firmware_downloads_the_sketch_of_the_current_plan(chromium, tmp_path):
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # the page loads faster with the robot standing
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer)
         open_tab(page, "Robot and servos")
         button = page.get_by_role("button", name="Export firmware")

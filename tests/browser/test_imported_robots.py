@@ -25,8 +25,7 @@ def test_each_imported_style_is_shown_in_the_designer(chromium, tmp_path: Path) 
         import_urdf(source, name).save()
         names.append(name)
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # the page keeps up with the switches with the robot standing
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer, height=900)
         open_tab(page, "Robot and servos")
         page.get_by_text("Robot model").first.wait_for()

@@ -22,7 +22,7 @@ CYCLES_LABEL = "Cycles to run (gait cycles)"
 
 def test_physics_check_runs_shows_metrics_plays_the_robot_and_goes_stale(chromium):
     session = Session()
-    with running_designer(session) as designer:
+    with running_designer(session, playing=False) as designer:
         panel = designer.physics
         page = open_designer(chromium, designer)
         open_tab(page, "Physics and tuning")
@@ -53,7 +53,9 @@ def test_physics_check_runs_shows_metrics_plays_the_robot_and_goes_stale(chromiu
             assert expected in text, expected
         assert STALE_TEXT not in text
 
-        # The simulated robot: built and shown on the first tick of the box, then it walks.
+        # The simulated robot: built and shown on the first tick of the box, then it walks
+        # with the playback.
+        designer.set_playing(True)
         page.get_by_text("Show the simulated robot").click()
         wait_until(
             lambda: panel.ghost is not None and panel.ghost.frame.visible,

@@ -40,7 +40,7 @@ def test_pick_edit_and_save_robots_in_the_browser(chromium):
         made = make()
         save_checked(getattr(made, "folder", made))
     session = Session()
-    with running_designer(session) as designer:
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer, height=900)
         open_tab(page, "Robot and servos")
         page.get_by_text("Robot model").first.wait_for()
@@ -59,7 +59,8 @@ def test_pick_edit_and_save_robots_in_the_browser(chromium):
         box.fill("9")
         box.press("Enter")
         wait_until(lambda: abs(session.robot.l2_m - 0.09) < 1e-9, what="L2 9 cm")
-        assert designer.scene.robot is session.robot and session.plan.robot is session.robot
+        wait_until(lambda: designer.scene.robot is session.robot, what="the edited robot drawn")
+        assert session.plan.robot is session.robot
         assert shown_thigh_m(designer) == pytest.approx(0.09)
         page.get_by_text("Editing a copy of").first.wait_for()
         # Save as new: a taken name is refused on screen, a new one joins the library.

@@ -66,8 +66,7 @@ def assert_stays(page, designer, text: str) -> None:
 
 def test_a_refusal_stays_until_the_next_action(chromium):
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # the page loads faster with the robot standing
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer)
         open_tab(page, "Robot and servos")
         page.get_by_role("button", name="Disconnect").click()
@@ -97,8 +96,10 @@ def test_a_refusal_stays_until_the_next_action(chromium):
 
 def test_stop_with_relax_on_relaxes_every_servo(chromium):
     session = Session()
-    with PtyEmulator("ssc32", CHANNELS) as emulator, running_designer(session) as designer:
-        designer.set_playing(False)  # the page loads faster with the robot standing
+    with (
+        PtyEmulator("ssc32", CHANNELS) as emulator,
+        running_designer(session, playing=False) as designer,
+    ):
         page = open_designer(chromium, designer)
         open_tab(page, "Robot and servos")
         connect_in_page(page, designer, "ssc32", emulator.path)
@@ -124,8 +125,7 @@ def test_stop_with_relax_on_relaxes_every_servo(chromium):
 def test_unplug_mid_stream_is_shown_and_reconnect_resumes(chromium, tmp_path):
     link = tmp_path / "ttyTROTTER0"  # a stable name, as udev gives a USB adapter
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # the page loads faster with the robot standing
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer)
         open_tab(page, "Robot and servos")
         emulator = PtyEmulator("ssc32", CHANNELS, link=link)

@@ -13,7 +13,7 @@ pytestmark = pytest.mark.browser
 
 def test_upload_to_sim_then_stop_from_the_page(chromium):
     session = Session()
-    with running_designer(session) as designer:
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer)
         open_tab(page, "Robot and servos")
         designer.servo_link_panel.robot.cycles.value = 200  # long enough to be stopped mid-stream

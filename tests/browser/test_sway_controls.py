@@ -21,8 +21,7 @@ pytestmark = pytest.mark.browser
 
 def test_sway_slider_and_knees_dropdown_replan_and_reset_returns_the_paper(chromium):
     session = Session()
-    with running_designer(session) as designer:
-        designer.set_playing(False)  # the page loads faster with the robot standing
+    with running_designer(session, playing=False) as designer:
         page = open_designer(chromium, designer)
         assert slider_value(page, "Sway (%)") == 0.0
         thumb = slider_thumb(page, "Sway (%)")

@@ -48,7 +48,7 @@ def _chart_points(page, handle) -> int:
 
 def test_start_a_tiny_tuning_follow_it_and_apply_it_in_the_page(chromium):
     session = Session()
-    with running_designer(session) as designer:
+    with running_designer(session, playing=False) as designer:
         panel = designer.tune
         c = panel.controls
         page = open_designer(chromium, designer, height=900)

@@ -187,11 +187,12 @@ def test_bound_to_every_address_it_prints_addresses_a_browser_can_open():
 def test_sigterm_after_a_physics_check_exits_cleanly(chromium):
     """The physics check leaves a fork server and semaphores behind; SIGTERM used to kill the
     process at once, and multiprocessing's tracker warned about 5 leaked semaphores."""
-    with serving() as served:
+    with serving("--paused") as served:  # the page keeps up better with the robot standing
         page = chromium.new_page()
         try:
             page.set_default_timeout(120_000)
             page.goto(f"http://127.0.0.1:{served.port}")
+            page.get_by_role("button", name="Play", exact=True).wait_for()  # opened paused
             open_tab(page, "Physics and tuning")
             page.get_by_role("button", name="Run physics check").click()
             page.get_by_text("Done:").first.wait_for()

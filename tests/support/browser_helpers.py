@@ -24,8 +24,25 @@ def free_port() -> int:
 
 
 @contextmanager
-def running_designer(session: Session | None = None, **options) -> Iterator[Designer]:
-    designer = Designer(session or Session(), host="127.0.0.1", port=free_port(), **options)
+def running_designer(
+    session: Session | None = None, environment_map: bool = False, **options
+) -> Iterator[Designer]:
+    """A designer on a free loopback port, stopped at the end. Headless Chromium draws the
+    3D view in software, so:
+
+    - the scene has no HDRI environment light unless a test that looks at the picture asks
+      for it (``environment_map=True``): prefiltering it keeps a new page busy for about 5 s;
+    - a test that needs no moving robot passes ``playing=False``: a playing preview (a new
+      frame every tick) holds the page to about 4 frames a second, and every wait for the
+      page (Playwright's, for a stable element) then takes seconds instead of milliseconds.
+    """
+    designer = Designer(
+        session or Session(),
+        host="127.0.0.1",
+        port=free_port(),
+        environment_map=environment_map,
+        **options,
+    )
     try:
         yield designer
     finally:

@@ -30,14 +30,24 @@ def _own(designer: Designer, name: str = "127.0.0.1") -> str:
 
 @contextmanager
 def remote_designer(
-    session: Session, token: str = "right-token", **settings_fields
+    session: Session, token: str = "right-token", playing: bool = True, **settings_fields
 ) -> Iterator[Designer]:
-    """A designer bound to every address (reached here through 127.0.0.1), with a token."""
+    """A designer bound to every address (reached here through 127.0.0.1), with a token;
+    without the HDRI environment light, and paused with ``playing=False``, as
+    ``running_designer``."""
     from app.api.deps import ApiSettings
 
     port = free_port()
     settings = ApiSettings.for_host("0.0.0.0", token=token, designer_port=port, **settings_fields)
-    designer = Designer(session, host="0.0.0.0", port=port, settings=settings, realtime=False)
+    designer = Designer(
+        session,
+        host="0.0.0.0",
+        port=port,
+        settings=settings,
+        realtime=False,
+        playing=playing,
+        environment_map=False,
+    )
     try:
         yield designer
     finally:
