@@ -109,13 +109,13 @@ def test_the_cli_parser_imports_none_of_the_heavy_libraries():
 
 
 @contextmanager
-def serving() -> Iterator[tuple[subprocess.Popen, int, list[str]]]:
-    """``trotter serve`` on free ports, stopped with Ctrl-C; yields it once it has announced
-    the designer, with its port and the lines read so far."""
+def serving(*args: str) -> Iterator[tuple[subprocess.Popen, int, list[str]]]:
+    """``trotter serve ARGS`` on free ports, stopped with Ctrl-C; yields it once it has
+    announced the designer, with its port and the lines read so far."""
     port = free_port()
     command = ["-m", "app", "serve", "--port", str(port), "--api-port", str(free_port())]
     process = subprocess.Popen(
-        [sys.executable, *command, "--no-realtime"],
+        [sys.executable, *command, "--no-realtime", *args],
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -246,7 +246,7 @@ def test_serve_refuses_a_urdf_whose_links_cannot_be_read_in_one_line(
 
 @pytest.mark.browser
 def test_a_page_opened_when_announced_shows_the_whole_designer(chromium):
-    with serving() as (process, port, lines):
+    with serving("--paused") as (process, port, lines):  # the page keeps up better paused
         page = chromium.new_page(viewport={"width": 900, "height": 640})
         page.set_default_timeout(PAGE_TIMEOUT_MS)
         page.goto(f"http://127.0.0.1:{port}")  # at once, before the meshes have loaded
