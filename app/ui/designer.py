@@ -157,7 +157,7 @@ class Designer:
 
         plan = session.plan
         active = session.active_plan
-        self.tabs = build_tabs(self.server)  # STOP and the gait's status sit above them
+        self.tabs = build_tabs(self.server)  # STOP and the gait's status stay in the control panel
         self.gait = build_gait_controls(
             self.server,
             plan.params,

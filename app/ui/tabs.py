@@ -1,10 +1,16 @@
-"""The designer's tabs: its folders grouped in four tabs under the controls that every tab shows.
+"""The designer's tabs: its folders grouped in four tabs, apart from the controls that must
+always be in view.
 
-Above the tab group sit the STOP servos button (with its "Relax servos on stop" box) and the
-gait's feasibility status, so a stop and an infeasible gait are in view whichever tab is open.
+The STOP servos button (with its "Relax servos on stop" box) and the gait's feasibility status
+sit in viser's control panel, which holds nothing else: it floats at the bottom right of the
+3D view, so a stop and an infeasible gait are in view whichever tab is open and however far a tab
+is scrolled. The four tabs are a panel of their own (viser's ``add_panel``), docked at the
+right edge, which scrolls by itself. On a phone's bottom sheet the control panel comes first
+and the tabs' panel is a section under it, opened with a tap.
+
 viser places each control in the container whose ``with`` block is open when it is built, so a
-panel's folders are built inside ``with tabs.<tab>:``; what goes above the tabs is built outside
-them, at an ``order`` below the tab group's.
+panel's folders are built inside ``with tabs.<tab>:``; STOP and the status are built outside
+them, in the control panel, at the orders below.
 """
 
 from __future__ import annotations
@@ -22,12 +28,13 @@ TAB_LABELS = (DESIGN, ROBOT_AND_SERVOS, PHYSICS_AND_TUNING, DRIVE)  # left to ri
 STOP_ORDER = -100.0  # the STOP servos button, first of all
 RELAX_ORDER = -99.0  # its "Relax servos on stop" box
 STATUS_ORDER = -98.0  # the gait's feasibility status
-TABS_ORDER = -90.0  # the tab group, below all of them
+TABS_WIDTH_PX = 400.0  # the docked tabs' panel, about the control panel's "large" width
+STOP_GAP_PX = 15.0  # between the control panel and the 3D view's bottom right corner
 
 
 @dataclass(frozen=True)
 class DesignerTabs:
-    group: viser.GuiTabGroupHandle
+    panel: viser.PanelHandle
     design: viser.GuiTabHandle  # Gait, Playback, Presets, Charts
     robot: viser.GuiTabHandle  # Servo link, Calibration, Robot model
     physics: viser.GuiTabHandle  # Physics check, Tune
@@ -35,12 +42,18 @@ class DesignerTabs:
 
 
 def build_tabs(server: viser.ViserServer) -> DesignerTabs:
-    """The tab group, "Design" open first."""
-    group = server.gui.add_tab_group(order=TABS_ORDER)
-    return DesignerTabs(
-        group=group,
-        design=group.add_tab(DESIGN, viser.Icon.PENCIL),
-        robot=group.add_tab(ROBOT_AND_SERVOS, viser.Icon.ROBOT),
-        physics=group.add_tab(PHYSICS_AND_TUNING, viser.Icon.ATOM),
-        drive=group.add_tab(DRIVE, viser.Icon.STEERING_WHEEL),
+    """The tabs' panel docked at the right edge, "Design" open first."""
+    panel = server.gui.add_panel()
+    tabs = DesignerTabs(
+        panel=panel,
+        design=panel.add_tab(DESIGN, viser.Icon.PENCIL),
+        robot=panel.add_tab(ROBOT_AND_SERVOS, viser.Icon.ROBOT),
+        physics=panel.add_tab(PHYSICS_AND_TUNING, viser.Icon.ATOM),
+        drive=panel.add_tab(DRIVE, viser.Icon.STEERING_WHEEL),
     )
+    panel.dock_right()
+    panel.set_width(TABS_WIDTH_PX)
+    # The bottom right of the 3D view: viser's notices stack at the top left, and on a narrow
+    # window one there would cover a STOP at the top.
+    server.gui.main_panel.float(x=-STOP_GAP_PX, y=-STOP_GAP_PX)
+    return tabs

@@ -1,6 +1,6 @@
 """The designer's tabs in real headless Chromium: four tabs in order, each folder in its own
-tab, and the STOP servos button and the gait's feasibility status above them, shown and working
-whichever tab is open."""
+tab, and the STOP servos button and the gait's feasibility status apart from them, in view, on
+top and working whichever tab is open and however far it is scrolled."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from tests.support.browser_helpers import (
     running_designer,
     wait_until,
 )
+from tests.support.waiting import PAGE_TIMEOUT_MS
 
 pytestmark = pytest.mark.browser
 
@@ -27,6 +28,20 @@ def _top(locator) -> float:
     box = locator.bounding_box()
     assert box is not None, locator
     return box["y"]
+
+
+def _in_view_on_top(page, button) -> None:
+    """``button`` lies inside the window and nothing covers its centre."""
+    box = button.bounding_box()
+    assert box is not None, button
+    size = page.viewport_size
+    assert box["x"] >= 0 and box["x"] + box["width"] <= size["width"], box
+    assert box["y"] >= 0 and box["y"] + box["height"] <= size["height"], box
+    centre = [box["x"] + box["width"] / 2, box["y"] + box["height"] / 2]
+    hit = page.evaluate(
+        "([x, y]) => document.elementFromPoint(x, y)?.closest('button')?.innerText", centre
+    )
+    assert hit is not None and hit.strip() == "STOP servos", hit
 
 
 def _selected(page) -> str | None:
@@ -62,8 +77,22 @@ def test_four_tabs_each_with_its_folders_under_stop_and_the_status(chromium):
                 assert shown.count() == 0, f"{title} shown on {label}"
             assert stop.is_visible() and relax.is_visible(), label
             status.wait_for()
-            tab_bar = _top(page.get_by_role("tab", name=label, exact=True))
-            assert _top(stop) < _top(relax) < _top(status) < tab_bar, label
+            assert _top(stop) < _top(relax) < _top(status), label
+            _in_view_on_top(page, stop)
+            # Scrolled to its end (the Tune folder opened: the longest tab), STOP stays put.
+            if label == "Physics and tuning":
+                page.get_by_text("Tune", exact=True).click()
+                end = page.get_by_role("button", name="Apply the best gait")
+            else:
+                end = folder_title(page, TAB_FOLDERS[label][-1])
+            before = stop.bounding_box()
+            end.scroll_into_view_if_needed()
+            assert stop.bounding_box() == before, label
+            _in_view_on_top(page, stop)
+        tab_panel = page.get_by_role("tab", name="Design", exact=True).locator(
+            "xpath=ancestor::*[.//*[normalize-space(text())='Gait']][1]"
+        )
+        assert tab_panel.get_by_role("button", name="STOP servos").count() == 0
         page.close()
 
 
@@ -86,3 +115,25 @@ def test_stop_on_a_tab_other_than_the_servo_link_stops_the_stream(chromium):
         assert session.params.period_s == 2.0  # the stop changed nothing else
         assert _selected(page) == "Drive"  # the stop left the tab open
         page.close()
+
+
+def test_on_a_phone_s_width_stop_comes_first_in_the_bottom_sheet(chromium):
+    """viser's narrow layout is a bottom sheet: the control panel (STOP, the status) first,
+    the tabs' panel a section under it that a tap opens."""
+    with running_designer(Session(), playing=False) as designer:
+        page = open_phone_page(chromium, designer)
+        stop = page.get_by_role("button", name="STOP servos")
+        stop.wait_for()
+        _in_view_on_top(page, stop)
+        section = page.get_by_text(re.compile(r"^Design · Robot and servos"))
+        assert _top(stop) < _top(section)
+        section.click()
+        folder_title(page, "Gait").wait_for()
+        page.close()
+
+
+def open_phone_page(browser, designer):
+    page = browser.new_page(viewport={"width": 400, "height": 800})
+    page.set_default_timeout(PAGE_TIMEOUT_MS)
+    page.goto(designer.url)
+    return page
