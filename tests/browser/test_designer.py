@@ -279,10 +279,16 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
             camera.look_at = shown.body_world_m[0] * [1, 0, 0] + [0.0, 0.0, 0.07]
         wait_until(moved.is_set, what="the page to take the left camera")
         drawn_frames(page, 2)  # drawn from there
-        mask = red_mask(canvas.screenshot())
-        for leg in ("LF", "LH"):
-            share = red_share(mask, project(camera, along_the_leg(chains[LEGS.index(leg)])))
-            assert share < 0.1, (leg, share)
+
+        def left_view() -> dict[str, float]:
+            mask = red_mask(canvas.screenshot())
+            return {
+                leg: red_share(mask, project(camera, along_the_leg(chains[LEGS.index(leg)])))
+                for leg in ("LF", "LH")
+            }
+
+        # On a loaded machine the page may report the camera before it draws from it.
+        wait_until(lambda: max(left_view().values()) < 0.1, what="LF and LH not red from the left")
 
         page.get_by_role("button", name="Reset to the paper's experiment").click()
         wait_until(lambda: designer.scene.red_legs == frozenset(), what="no red leg")

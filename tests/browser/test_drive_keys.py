@@ -31,7 +31,8 @@ def served():
     session = Session()
     api_port = free_port()
     settings = ApiSettings(port=api_port)
-    with running_designer(session, settings=settings) as designer:
+    # Paused: the drive draws the driven robot whether or not the preview plays.
+    with running_designer(session, settings=settings, playing=False) as designer:
         api = ApiServer(create_app(session, settings), "127.0.0.1", api_port)
         api.start()
         try:
@@ -105,7 +106,10 @@ def test_the_drive_panel_starts_steers_and_stops(chromium, served):
         for _ in range(40):  # 0.5 cm/s a step, until the page shows 6 cm/s
             if slider_value(page, "Forward (cm/s)") >= 6.0:
                 break
-            thumb.press("ArrowRight")
+            # To the focused thumb: the locator's press would first wait for the thumb to
+            # hold still over two frames, which the walking robot's software-drawn frames
+            # stretch to seconds.
+            page.keyboard.press("ArrowRight")
         assert slider_value(page, "Forward (cm/s)") == pytest.approx(6.0)
         wait_until(
             lambda: session.drive.status().command.forward_mps == pytest.approx(0.06),

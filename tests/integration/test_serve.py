@@ -88,18 +88,28 @@ BEYOND_THE_SLIDERS = {
 }
 
 
-@pytest.mark.parametrize(("flag", "case"), BEYOND_THE_SLIDERS.items(), ids=BEYOND_THE_SLIDERS)
-def test_serve_starts_with_a_valid_value_beyond_the_slider_range(flag, case):
-    value, name, si_value = case
-    with serving(flag, value) as served:
-        assert _gait(served.api_port)[name] == si_value
-        startup = "".join(served.startup)
-        assert f"open http://127.0.0.1:{served.port} in a browser" in startup
-        assert "from other machines" not in startup  # on loopback by default
+@pytest.fixture(scope="module")
+def beyond_the_sliders() -> Iterator[Served]:
+    """One ``trotter serve`` given every flag of ``BEYOND_THE_SLIDERS`` (a process per flag
+    cost a start-up each); at the end it must stop cleanly on SIGTERM."""
+    flags = [part for flag, (value, _, _) in BEYOND_THE_SLIDERS.items() for part in (flag, value)]
+    with serving(*flags) as served:
+        yield served
         code, out, err = served.stop()
     assert code == 0, err
     assert err == ""
     assert out.splitlines()[0] == "stopping"
+
+
+@pytest.mark.parametrize(("flag", "case"), BEYOND_THE_SLIDERS.items(), ids=BEYOND_THE_SLIDERS)
+def test_serve_starts_with_a_valid_value_beyond_the_slider_range(flag, case, beyond_the_sliders):
+    _, name, si_value = case
+    served = beyond_the_sliders
+    assert served.process.poll() is None  # still serving
+    assert _gait(served.api_port)[name] == si_value
+    startup = "".join(served.startup)
+    assert f"open http://127.0.0.1:{served.port} in a browser" in startup
+    assert "from other machines" not in startup  # on loopback by default
 
 
 @pytest.mark.parametrize(("flag", "case"), BEYOND_THE_SLIDERS.items(), ids=BEYOND_THE_SLIDERS)
