@@ -15,11 +15,11 @@ from tests.support.browser_helpers import (
     TAB_FOLDERS,
     folder_title,
     open_designer,
+    open_page,
     open_tab,
     running_designer,
     wait_until,
 )
-from tests.support.waiting import PAGE_TIMEOUT_MS
 
 pytestmark = pytest.mark.browser
 
@@ -31,7 +31,8 @@ def _top(locator) -> float:
 
 
 def _in_view_on_top(page, button) -> None:
-    """``button`` lies inside the window and nothing covers its centre."""
+    """``button`` lies inside the window, and the button at its centre is itself (nothing
+    covers it)."""
     box = button.bounding_box()
     assert box is not None, button
     size = page.viewport_size
@@ -41,7 +42,7 @@ def _in_view_on_top(page, button) -> None:
     hit = page.evaluate(
         "([x, y]) => document.elementFromPoint(x, y)?.closest('button')?.innerText", centre
     )
-    assert hit is not None and hit.strip() == "STOP servos", hit
+    assert hit is not None and hit.strip() == button.inner_text().strip(), hit
 
 
 def _selected(page) -> str | None:
@@ -121,7 +122,7 @@ def test_on_a_phone_s_width_stop_comes_first_in_the_bottom_sheet(chromium):
     """viser's narrow layout is a bottom sheet: the control panel (STOP, the status) first,
     the tabs' panel a section under it that a tap opens."""
     with running_designer(Session(), playing=False) as designer:
-        page = open_phone_page(chromium, designer)
+        page = open_page(chromium, designer, width=400, height=800)
         stop = page.get_by_role("button", name="STOP servos")
         stop.wait_for()
         _in_view_on_top(page, stop)
@@ -130,10 +131,3 @@ def test_on_a_phone_s_width_stop_comes_first_in_the_bottom_sheet(chromium):
         section.click()
         folder_title(page, "Gait").wait_for()
         page.close()
-
-
-def open_phone_page(browser, designer):
-    page = browser.new_page(viewport={"width": 400, "height": 800})
-    page.set_default_timeout(PAGE_TIMEOUT_MS)
-    page.goto(designer.url)
-    return page

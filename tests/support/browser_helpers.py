@@ -25,10 +25,14 @@ def free_port() -> int:
 
 @contextmanager
 def running_designer(
-    session: Session | None = None, environment_map: bool = False, **options
+    session: Session | None = None,
+    environment_map: bool = False,
+    host: str = "127.0.0.1",
+    port: int | None = None,
+    **options,
 ) -> Iterator[Designer]:
-    """A designer on a free loopback port, stopped at the end. Headless Chromium draws the
-    3D view in software, so:
+    """A designer on ``host`` (loopback) and ``port`` (a free one), stopped at the end.
+    Headless Chromium draws the 3D view in software, so:
 
     - the scene has no HDRI environment light unless a test that looks at the picture asks
       for it (``environment_map=True``): prefiltering it keeps a new page busy for about 5 s;
@@ -38,8 +42,8 @@ def running_designer(
     """
     designer = Designer(
         session or Session(),
-        host="127.0.0.1",
-        port=free_port(),
+        host=host,
+        port=free_port() if port is None else port,
         environment_map=environment_map,
         **options,
     )
@@ -49,10 +53,17 @@ def running_designer(
         designer.stop()
 
 
-def open_designer(browser, designer: Designer, width: int = 900, height: int = 640):
+def open_page(browser, designer: Designer, width: int = 900, height: int = 640):
+    """The designer's page in a new ``width`` × ``height`` window, as soon as it has loaded."""
     page = browser.new_page(viewport={"width": width, "height": height})
     page.set_default_timeout(PAGE_TIMEOUT_MS)
     page.goto(designer.url)
+    return page
+
+
+def open_designer(browser, designer: Designer, width: int = 900, height: int = 640):
+    """The designer's page once its Design tab's controls are shown."""
+    page = open_page(browser, designer, width, height)
     page.get_by_text("Stride (cm)", exact=True).wait_for()
     return page
 

@@ -33,25 +33,15 @@ def remote_designer(
     session: Session, token: str = "right-token", playing: bool = True, **settings_fields
 ) -> Iterator[Designer]:
     """A designer bound to every address (reached here through 127.0.0.1), with a token;
-    without the HDRI environment light, and paused with ``playing=False``, as
-    ``running_designer``."""
+    ``playing=False`` opens it paused."""
     from app.api.deps import ApiSettings
 
     port = free_port()
     settings = ApiSettings.for_host("0.0.0.0", token=token, designer_port=port, **settings_fields)
-    designer = Designer(
-        session,
-        host="0.0.0.0",
-        port=port,
-        settings=settings,
-        realtime=False,
-        playing=playing,
-        environment_map=False,
-    )
-    try:
+    with running_designer(
+        session, host="0.0.0.0", port=port, settings=settings, realtime=False, playing=playing
+    ) as designer:
         yield designer
-    finally:
-        designer.stop()
 
 
 def test_a_page_of_another_site_gets_no_scene_and_changes_nothing():

@@ -63,13 +63,12 @@ def test_a_turn_on_the_spot_is_previewed_for_about_a_quarter_turn():
     assert loop_cycles(GaitParams(stride_m=0.1, yaw_rate_rad_s=0.5)) == 5
 
 
-def _world_feet(scene: RobotScene, robot) -> np.ndarray:
-    """Where the drawn robot's four foot points are in the scene, composed through every
-    frame from ``/robot`` down: the body frame, the URDF root, each joint."""
+def _drawn_feet(scene: RobotScene, robot, start: np.ndarray) -> np.ndarray:
+    """(4, 3) the drawn robot's foot points in the frame of the 4×4 pose ``start``, composed
+    through the URDF root's frame and each joint's frame the scene holds."""
     urdf = scene.urdf
     frames = dict(zip([j.name for j in urdf._joint_map_values], urdf._joint_frames, strict=False))
     root = urdf._urdf.base_link
-    start = _pose_matrix(scene.base)
     if urdf.root_frame is not None:
         start = start @ _pose_matrix(urdf.root_frame)
     feet = []
@@ -85,6 +84,12 @@ def _world_feet(scene: RobotScene, robot) -> np.ndarray:
             pose = pose @ _pose_matrix(frames[joint.name])
         feet.append((pose @ np.append(robot.foot_points_m[i], 1.0))[:3])
     return np.array(feet)
+
+
+def _world_feet(scene: RobotScene, robot) -> np.ndarray:
+    """Where the drawn robot's four foot points are in the scene, composed through every
+    frame from ``/robot`` down: the body frame, the URDF root, each joint."""
+    return _drawn_feet(scene, robot, _pose_matrix(scene.base))
 
 
 @pytest.mark.parametrize("treadmill", [False, True])
@@ -155,31 +160,17 @@ def test_the_scene_draws_a_synthetic_robots_feet_where_the_plan_puts_them(tmp_pa
         scene.set_robot(robot)
         scene.show_plan(gait.params, frozenset({"LF"}))
         assert scene.red_legs == {"LF"}
-        urdf = scene.urdf
-        frames = dict(
-            zip([j.name for j in urdf._joint_map_values], urdf._joint_frames, strict=False)
-        )
-        root = urdf._urdf.base_link
         turned = not np.array_equal(robot.root_in_body, np.eye(4))
-        assert (urdf.root_frame is not None) == turned
+        assert (scene.urdf.root_frame is not None) == turned
         assert turned == (SYNTHETIC_ROBOTS[name].forward != "+x")
-        root_pose = _pose_matrix(urdf.root_frame) if turned else np.eye(4)
         for k in (0, gait.frames // 3):
             angles = gait.joint_angles_rad[k]
             scene.set_pose(
                 ScenePose(np.zeros(3), angles, gait.feet_world_m[k], gait.contact[k]), True
             )
+            # In the body frame: the URDF root's frame (turned or not), then each joint.
+            feet = _drawn_feet(scene, robot, np.eye(4))
             for i in range(4):
-                pose = root_pose.copy()
-                chain = []
-                link = robot.foot_links[i]
-                while link != root:
-                    joint = next(j for j in urdf._urdf.robot.joints if j.child == link)
-                    chain.append(joint)
-                    link = joint.parent
-                for joint in reversed(chain):
-                    pose = pose @ _pose_matrix(frames[joint.name])
-                foot = (pose @ np.append(robot.foot_points_m[i], 1.0))[:3]
-                np.testing.assert_allclose(foot, gait.feet_body_m[k, i], atol=1e-6)
+                np.testing.assert_allclose(feet[i], gait.feet_body_m[k, i], atol=1e-6)
     finally:
         server.stop()
