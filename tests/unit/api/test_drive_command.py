@@ -52,3 +52,13 @@ def test_bad_commands_get_422_naming_the_field(client, session, body, field):
     locations = [error["loc"] for error in reply.json()["errors"]]
     assert any(field in loc for loc in locations), locations
     assert session.params == before
+
+
+def test_a_patch_of_offsets_alone_names_their_gait(client, session):
+    """Found by the API fuzz: the trot's session patched with the pronk's offsets only."""
+    reply = client.patch("/api/gait", json={"phase_offsets": [0, 0, 0, 0]})
+    assert reply.status_code == 200, reply.text
+    assert reply.json()["gait"] == "pronk" == session.params.gait
+    assert session.params.phase_offsets == GAITS["pronk"].phase_offsets
+    reply = client.patch("/api/gait", json={"phase_offsets": [0, 0.25, 0.5, 0.75]})
+    assert reply.status_code == 200 and session.params.gait == "custom"

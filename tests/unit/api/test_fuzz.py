@@ -187,7 +187,8 @@ class ApiMachine(RuleBasedStateMachine):
             assert self.session.params == before
         else:
             assert isinstance(body, dict) and set(body) <= set(GaitParams.model_fields)
-            assert self.session.params == GaitParams(**{**before.model_dump(), **body})
+            # A patch is ``updated``: new offsets without a gait name their gait (or custom).
+            assert self.session.params == before.updated(**body)
 
     @rule(body=GAIT_BODIES, whole=st.booleans())
     def put_gait(self, body, whole):
