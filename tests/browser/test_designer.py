@@ -19,6 +19,7 @@ from app.runtime.session import Session
 from app.ui.designer import Designer
 from tests.support.browser_helpers import (
     canvas_is_rendered,
+    canvas_screenshot,
     open_designer,
     running_designer,
     slider_root,
@@ -305,21 +306,25 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
 
 
 def test_screenshot_shows_a_rendered_robot(chromium, tmp_path):
-    with running_designer(environment_map=True) as designer:  # the designer as users see it
+    # Retaking the README's picture, the designer is as users see it, playing and lit by
+    # viser's HDRI; else paused and without it, as `trotter serve --paused` may open: software
+    # WebGL spends ~8 s prefiltering the HDRI (the red-leg test draws with it), and a playing
+    # preview makes every screenshot wait.
+    as_users_see_it = bool(os.environ.get("TROTTER_UPDATE_SCREENSHOT"))
+    with running_designer(environment_map=as_users_see_it, playing=as_users_see_it) as designer:
         page = open_designer(chromium, designer, width=1280, height=800)
-        canvas = page.locator("canvas").first
-        canvas.wait_for()
+        page.locator("canvas").first.wait_for()
         # The meshes load, then the view is drawn.
-        wait_until(lambda: canvas_is_rendered(canvas.screenshot())[0], what="a rendered 3D view")
+        wait_until(lambda: canvas_is_rendered(canvas_screenshot(page))[0], what="a drawn view")
         # viser's "Software WebGL rendering detected" notice is about this headless browser.
         notice = page.get_by_text("Software WebGL rendering detected")
         if notice.count():
             page.locator(".mantine-Notification-closeButton").first.click()
             notice.wait_for(state="hidden")
         shot = page.screenshot(path=str(tmp_path / "designer.png"))
-        rendered, detail = canvas_is_rendered(canvas.screenshot())
+        rendered, detail = canvas_is_rendered(canvas_screenshot(page))
         assert rendered, f"the 3D canvas looks blank: {detail}"
-        if os.environ.get("TROTTER_UPDATE_SCREENSHOT"):
+        if as_users_see_it:
             SCREENSHOT.write_bytes(shot)
         page.close()
 

@@ -39,8 +39,10 @@ def _locked_page(context, designer):
 
 
 def _assert_locked(page) -> None:
+    """The lock page and nothing else: its one inline script, none of viser's client loaded
+    (so no viser client can connect from this page, now or later)."""
     page.get_by_role("button", name="STOP servos").wait_for()
-    page.wait_for_timeout(1500)  # time enough for a viser client to have connected
+    assert page.evaluate("[...document.scripts].map((script) => script.src)") == [""]
     assert page.get_by_text(STRIDE, exact=True).count() == 0
     assert page.locator("canvas").count() == 0
     assert page.get_by_role("button", name="Unlock the designer").is_visible()

@@ -68,6 +68,7 @@ def test_physics_check_runs_shows_metrics_plays_the_robot_and_goes_stale(chromiu
             what="the simulated robot to move between ticks",
         )
         assert abs(first[1] - (-0.25)) < 0.05  # beside the kinematic robot
+        designer.set_playing(False)  # what follows needs no motion, and goes faster without
 
         # A gait change in the page: the result is marked stale there.
         open_tab(page, "Design")

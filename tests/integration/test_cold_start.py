@@ -24,6 +24,7 @@ from app.model.robot import default_robot
 from tests.support.browser_helpers import (
     PAGE_TIMEOUT_MS,
     canvas_is_rendered,
+    canvas_screenshot,
     free_port,
     open_tab,
     wait_until,
@@ -258,8 +259,8 @@ def test_a_page_opened_when_announced_shows_the_whole_designer(chromium):
         page.get_by_text("Upload & play").first.wait_for()
         open_tab(page, "Physics and tuning")
         page.get_by_text("Physics check").first.wait_for()
-        canvas = page.locator("canvas").first
-        wait_until(lambda: canvas_is_rendered(canvas.screenshot())[0], what="a rendered scene")
+        page.locator("canvas").first.wait_for()
+        wait_until(lambda: canvas_is_rendered(canvas_screenshot(page))[0], what="a rendered scene")
         page.close()
 
 
