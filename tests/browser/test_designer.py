@@ -158,13 +158,15 @@ def red_mask(png_bytes: bytes) -> np.ndarray:
     return ((hue_deg < 12.0) | (hue_deg > 348.0)) & (hsv[..., 1] > 128) & (hsv[..., 2] > 60)
 
 
-def project(camera, points_world: np.ndarray) -> np.ndarray:
-    """Pixel (x, y) of world points in the browser's view (viser's camera: OpenCV axes, the
-    vertical field of view), ``(..., 2)``."""
+def project(camera, points_world: np.ndarray, view: dict[str, float]) -> np.ndarray:
+    """Pixel (x, y) of world points in the canvas's screenshot, ``(..., 2)`` (viser's camera:
+    OpenCV axes, the vertical field of view). ``view`` is the canvas's box on the page: the
+    size the camera reports is the one it renders at, which viser lowers when the page draws
+    slowly (766 × 700 for an 876 × 800 canvas, seen on a loaded machine)."""
     rotation = tf.SO3(np.asarray(camera.wxyz)).as_matrix()
     in_camera = (points_world - np.asarray(camera.position)) @ rotation
-    focal_px = camera.image_height / 2.0 / np.tan(camera.fov / 2.0)
-    centre = np.array([camera.image_width, camera.image_height]) / 2.0
+    focal_px = view["height"] / 2.0 / np.tan(camera.fov / 2.0)
+    centre = np.array([view["width"], view["height"]]) / 2.0
     return focal_px * in_camera[..., :2] / in_camera[..., 2:3] + centre
 
 
@@ -208,6 +210,7 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
         page = open_designer(chromium, designer, width=1280, height=800)
         canvas = page.locator("canvas").first
         canvas.wait_for()
+        view = canvas.bounding_box()
         # Scrub to mid-swing of RF (its swing is 0.5-1.0 s of the 2 s cycle), where a 6 cm
         # swing would put its foot 3 cm higher than the feasible 3 cm swing does.
         time_root = slider_root(page, "Time in cycle (s)")
@@ -249,14 +252,14 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
         chains = leg_chain_points(shown.joint_angles_rad[0], session.robot) + shown.body_world_m
         other_chain = leg_chain_points(other.joint_angles_rad[0], session.robot)[RF]
         other_chain = other_chain + other.body_world_m[0]
-        foot_px = project(camera, foot_ball_centre(chains[RF])[None])
-        other_foot_px = project(camera, foot_ball_centre(other_chain)[None])
+        foot_px = project(camera, foot_ball_centre(chains[RF])[None], view)
+        other_foot_px = project(camera, foot_ball_centre(other_chain)[None], view)
         assert np.linalg.norm(foot_px - other_foot_px) > 10.0  # the page can tell them apart
 
         def right_view() -> dict[str, float]:
             mask = red_mask(canvas.screenshot())
             shares = {
-                leg: red_share(mask, project(camera, along_the_leg(chains[i])))
+                leg: red_share(mask, project(camera, along_the_leg(chains[i]), view))
                 for i, leg in enumerate(LEGS)
             }
             shares["RF foot"] = red_share(mask, foot_px)
@@ -284,7 +287,7 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
         def left_view() -> dict[str, float]:
             mask = red_mask(canvas.screenshot())
             return {
-                leg: red_share(mask, project(camera, along_the_leg(chains[LEGS.index(leg)])))
+                leg: red_share(mask, project(camera, along_the_leg(chains[LEGS.index(leg)]), view))
                 for leg in ("LF", "LH")
             }
 
