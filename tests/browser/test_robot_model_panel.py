@@ -54,6 +54,9 @@ def test_pick_edit_and_save_robots_in_the_browser(chromium):
         # Back to the built-in robot, then edit its thigh.
         choose(page, ROBOT_LABEL, "little_quadruped")
         wait_until(lambda: session.robot_dir == DEFAULT_ROBOT_DIR, what="the built-in robot")
+        # The panel has shown it (its fields set: the switch's last step); an edit typed
+        # before then was lost once, on a loaded machine.
+        page.get_by_text("Robot little_quadruped").first.wait_for()
         page.get_by_text("Edit this robot").first.click()
         box = number_input(page, "L2: thigh (cm)")
         box.fill("9")

@@ -13,8 +13,11 @@ the stream thread runs real-time.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import os
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -43,13 +46,28 @@ def upload_on_a_terminal(
     return on_a_terminal(*args, trotter=CHILD, env={**os.environ, REPORT_ENV: str(report)})
 
 
+@contextlib.contextmanager
+def no_collections() -> Iterator[None]:
+    """No garbage collection in this process while the emulator reads: a collection holds the
+    GIL, which its reader needs to note each frame's arrival, and a full one takes ~60 ms in a
+    test worker with the app, viser and mujoco loaded (once a 14 ms gap between two frames
+    that the upload sent on time). The upload, in its own process, is not touched."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 @pytest.mark.parametrize("protocol", sorted(PROTOCOLS))
 def test_no_frame_of_an_upload_is_held_up_in_any_protocol(protocol, tmp_path, realtime_permitted):
     if not realtime_permitted:
         pytest.skip("needs real-time scheduling, to tell a stall of ours from the machine's load")
     servo_map = default_lx16a_servo_map() if protocol == "lx16a" else default_servo_map()
     report = tmp_path / "imports.json"
-    with PtyEmulator(protocol, servo_map.channels, realtime=True) as emulator:
+    with no_collections(), PtyEmulator(protocol, servo_map.channels, realtime=True) as emulator:
         code, seen = upload_on_a_terminal(protocol, emulator.path, report)
         assert code == 0, seen
         frames = CYCLES * 20
