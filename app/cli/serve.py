@@ -68,6 +68,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="open the preview paused (Play starts it): without a GPU the browser draws the "
         "moving robot in software, at about a CPU core",
     )
+    parser.add_argument(
+        "--no-environment-light",
+        action="store_true",
+        help="light the 3D view without its HDRI environment map (metal parts then look dark): "
+        "without a GPU the browser spends several seconds preparing it at each page load",
+    )
     add_link_choice_arguments(parser)
 
 
@@ -224,6 +230,7 @@ def _serve(args: argparse.Namespace) -> int:
                 on_listening=on_listening,
                 checkpoint=raise_if_interrupted,
                 playing=not args.paused,
+                environment_map=not args.no_environment_light,
             )
         except OSError as exc:
             raise UserError(

@@ -247,7 +247,7 @@ def test_serve_refuses_a_urdf_whose_links_cannot_be_read_in_one_line(
 
 @pytest.mark.browser
 def test_a_page_opened_when_announced_shows_the_whole_designer(chromium):
-    with serving("--paused") as (process, port, lines):  # the page keeps up better paused
+    with serving("--paused", "--no-environment-light") as (process, port, lines):
         page = chromium.new_page(viewport={"width": 900, "height": 640})
         page.set_default_timeout(PAGE_TIMEOUT_MS)
         page.goto(f"http://127.0.0.1:{port}")  # at once, before the meshes have loaded

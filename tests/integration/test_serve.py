@@ -21,6 +21,7 @@ from app.planning.gait import GaitParams
 from app.runtime.session import Session
 from app.ui.controls import GAIT_FIELDS
 from tests.support.browser_helpers import free_port, open_tab, running_designer
+from tests.support.viser_client import environment_maps
 
 REPO = Path(__file__).resolve().parents[2]
 STARTUP_TIMEOUT_S = 180
@@ -196,8 +197,12 @@ def test_bound_to_every_address_it_prints_addresses_a_browser_can_open():
 @pytest.mark.browser
 def test_sigterm_after_a_physics_check_exits_cleanly(chromium):
     """The physics check leaves a fork server and semaphores behind; SIGTERM used to kill the
-    process at once, and multiprocessing's tracker warned about 5 leaked semaphores."""
-    with serving("--paused") as served:  # the page keeps up better with the robot standing
+    process at once, and multiprocessing's tracker warned about 5 leaked semaphores. Served as
+    on a machine without a GPU (``--paused --no-environment-light``), which the page, drawn in
+    software here, also needs less time for."""
+    with serving("--paused", "--no-environment-light") as served:  # a page ready sooner
+        (unlit,) = environment_maps(f"ws://127.0.0.1:{served.port}")
+        assert unlit["hdri_data"] is None  # the flag reached the scene
         page = chromium.new_page()
         try:
             page.set_default_timeout(120_000)

@@ -108,6 +108,14 @@ def try_to_set(
     return attempt
 
 
+def environment_maps(url: str) -> list[dict]:
+    """The environment map messages a new page at ``url`` (``ws://``) gets in its first 3 s
+    (the label is none of the designer's, so the client listens all that time)."""
+    attempt = try_to_set(url, "no such label", 0.0, listen_s=3.0)
+    assert any(m.get("type") == "GuiSliderMessage" for m in attempt.messages)  # it listened
+    return [m for m in attempt.messages if m.get("type") == "EnvironmentMapMessage"]
+
+
 def visual_count(urdf_path: Path) -> int:
     """How many meshes ViserUrdf draws for a URDF: one per ``<visual>``."""
     return len(ET.parse(urdf_path).getroot().findall("link/visual"))

@@ -8,7 +8,7 @@ import numpy as np
 
 from app.runtime.session import Session
 from tests.support.browser_helpers import running_designer, wait_until
-from tests.support.viser_client import try_to_set
+from tests.support.viser_client import environment_maps
 
 TICKS = 10
 
@@ -41,17 +41,10 @@ def test_a_designer_opened_paused_holds_its_pose_until_play():
         )
 
 
-def _environment_maps(designer) -> list[dict]:
-    """The environment map messages a new page gets in its first seconds (the label is none of
-    the designer's, so the client listens for all of ``listen_s``)."""
-    attempt = try_to_set(designer.url.replace("http", "ws"), "no such label", 0.0, listen_s=3.0)
-    assert any(m.get("type") == "GuiSliderMessage" for m in attempt.messages)  # it listened
-    return [m for m in attempt.messages if m.get("type") == "EnvironmentMapMessage"]
-
-
 def test_the_scene_keeps_viser_s_environment_light_unless_asked_not_to():
     with running_designer(Session(), environment_map=True) as designer:
-        assert _environment_maps(designer) == []  # viser's default HDRI, as users see it
+        # viser's default HDRI, as users see it
+        assert environment_maps(designer.url.replace("http", "ws")) == []
     with running_designer(Session(), environment_map=False) as designer:
-        (unlit,) = _environment_maps(designer)
+        (unlit,) = environment_maps(designer.url.replace("http", "ws"))
         assert unlit["hdri_data"] is None
