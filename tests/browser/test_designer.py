@@ -299,9 +299,8 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
         page.get_by_text("Feasible", exact=True).wait_for()
         # The 3D view left of the tabs, above the control panel (with its red STOP) and the
         # axes gizmo (whose x axis is red).
-        canvas_box = canvas.bounding_box()
         panel_top = page.get_by_text("Trotter", exact=True).bounding_box()["y"] - 20
-        rows = int(min(700, panel_top - canvas_box["y"]))
+        rows = int(min(700, panel_top - view["y"]))
         assert rows > 400, rows  # the robot is above it
         wait_until(lambda: not red_mask(canvas.screenshot())[:rows, :870].any(),
                    what="no red left in the 3D view")  # fmt: skip

@@ -109,8 +109,7 @@ def slider_value(page, label: str) -> float:
 def canvas_screenshot(page) -> bytes:
     """The 3D view's pixels as a PNG, to tell whether it is drawn at all: the page's
     screenshot cut to the canvas, 0.1 s against ~1.7 s for ``canvas.screenshot()`` in software
-    WebGL. A test that waits for the picture to change keeps the element's screenshot (once,
-    through this one, a camera moved by the server did not show in 180 s)."""
+    WebGL."""
     return page.screenshot(clip=page.locator("canvas").first.bounding_box())
 
 
