@@ -91,9 +91,12 @@ def shared_chromium() -> Iterator[object]:
 
 
 @pytest.fixture
-def chromium(shared_chromium) -> Iterator[ClosingBrowser]:
-    """The shared Chromium for one test: a fresh context per page, all closed when it ends."""
-    browser = ClosingBrowser(shared_chromium)
+def chromium(shared_chromium, request: pytest.FixtureRequest) -> Iterator[ClosingBrowser]:
+    """The shared Chromium for one test: a fresh context per page, all closed when it ends.
+    Its pages leave the designer's 3D view undrawn unless the test is marked ``view_3d``
+    (tests/support/view_3d.py)."""
+    draw = request.node.get_closest_marker("view_3d") is not None
+    browser = ClosingBrowser(shared_chromium, draw_3d_view=draw)
     try:
         yield browser
     finally:
@@ -119,21 +122,23 @@ def _no_browser_left_open(request: pytest.FixtureRequest) -> Iterator[None]:
         pytest.fail(f"{request.node.nodeid} left Chromium open: {'; '.join(left)}")
 
 
-LONG_FOLDERS = frozenset({"browser", "integration"})
+def _run_order(item: pytest.Item) -> int:
+    if "integration" in item.path.parts:
+        return 0
+    return 1 if "browser" in item.keywords else 2
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """A test that drives Chromium is a browser test, marked or not (``-m browser``). The long
-    ones (browser and integration tests) run first, so that with ``--dist worksteal`` the short
-    ones fill in around them instead of one long test finishing the run alone."""
+    """A test that drives Chromium is a browser test, marked or not (``-m browser``).
+
+    The long tests run first: the integration tests (the soak, the longest, among them), then
+    the browser tests. With ``--dist worksteal`` the first worker's share starts with them and
+    the other workers take short tests from the end of its share, so that the run does not end
+    with one long test running alone (the soak last cost a run 40 s with the other worker idle)."""
     for item in items:
         if {"chromium", "shared_chromium"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.browser)
-    items.sort(
-        key=lambda item: (
-            not (LONG_FOLDERS & set(item.path.parts)) and "browser" not in item.keywords
-        )
-    )
+    items.sort(key=_run_order)
 
 
 @pytest.fixture

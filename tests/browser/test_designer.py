@@ -202,6 +202,7 @@ def red_share(mask: np.ndarray, pixels: np.ndarray) -> float:
     return red / len(pixels)
 
 
+@pytest.mark.view_3d
 def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromium):
     """One mirrored knee makes one leg infeasible: the designer must keep drawing the last
     feasible gait, pose for pose, with that leg alone in red, on the server and in the page."""
@@ -307,6 +308,7 @@ def test_only_the_infeasible_leg_is_red_and_the_last_feasible_pose_plays(chromiu
         page.close()
 
 
+@pytest.mark.view_3d
 def test_screenshot_shows_a_rendered_robot(chromium, tmp_path):
     # Retaking the README's picture, the designer is as users see it, playing and lit by
     # viser's HDRI; else paused and without it, as `trotter serve --paused` may open: software

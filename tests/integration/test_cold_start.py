@@ -246,6 +246,7 @@ def test_serve_refuses_a_urdf_whose_links_cannot_be_read_in_one_line(
 
 
 @pytest.mark.browser
+@pytest.mark.view_3d
 def test_a_page_opened_when_announced_shows_the_whole_designer(chromium):
     with serving("--paused", "--no-environment-light") as (process, port, lines):
         page = chromium.new_page(viewport={"width": 900, "height": 640})

@@ -1,4 +1,4 @@
-"""Soak: 60 s of two browsers and an API client sharing one running Trotter.
+"""Soak: 35 s or more of two browsers and an API client sharing one running Trotter.
 
 The designer (viser) and the REST API (uvicorn) run in this process on free loopback ports,
 sharing one ``Session``, as ``trotter serve`` runs them. Two headless Chromium pages move
@@ -47,7 +47,9 @@ from tests.support.browser_helpers import (
     wait_until,
 )
 
-SOAK_S = 35.0
+SOAK_S = 35.0  # at least; then on until each party has done its share (a slow machine)
+MIN_STREAMS_STARTED, MIN_STREAMS_STOPPED, MIN_API_GAIT_CHANGES = 5, 3, 12
+MIN_UI_PRESSES = 2
 BROWSER_EVERY_S = 2.0  # pause between slider nudges, alternating between the two pages
 PLAYING_S = 14.0  # the robot walks in the pages for this long, then is paused
 # Values the API client sets: on the sliders' grids, mostly near the paper's feasible gait.
@@ -141,8 +143,19 @@ def _random_change(rng: random.Random) -> dict:
     return {spec.field: _grid_value(spec, rng, low, high)}
 
 
+def _api_did_its_share(tally: ApiTally) -> bool:
+    return (
+        tally.streams_started >= MIN_STREAMS_STARTED
+        and tally.streams_stopped >= MIN_STREAMS_STOPPED
+        and tally.gait_changes >= MIN_API_GAIT_CHANGES
+    )
+
+
 def _api_client(url: str, deadline: float, tally: ApiTally, seed: int) -> None:
+    """Calls the API until ``deadline`` and until it has done its share (on a slow machine
+    later), but never longer than a state wait."""
     rng = random.Random(seed)
+    give_up = time.monotonic() + STATE_TIMEOUT_S
 
     def call(method: str, path: str, **kwargs) -> httpx.Response:
         reply = http.request(method, path, **kwargs)
@@ -155,7 +168,9 @@ def _api_client(url: str, deadline: float, tally: ApiTally, seed: int) -> None:
     with httpx.Client(base_url=url, timeout=10) as http:
         next_gait = next_stream = time.monotonic()
         streaming_until = None
-        while time.monotonic() < deadline:
+        while time.monotonic() < give_up and (
+            time.monotonic() < deadline or not _api_did_its_share(tally)
+        ):
             now = time.monotonic()
             if now >= next_gait:
                 if call("PATCH", "/api/gait", json=_random_change(rng)).status_code == 200:
@@ -270,7 +285,10 @@ def test_soak_two_browsers_and_an_api_client(chromium, monkeypatch, capfd):
             pages[0].get_by_role("button", name="Play", exact=True).click()
             wait_until(lambda: designer.playing, what="playback to start")
             turn = 0
-            while time.monotonic() < deadline - 2.0:
+            give_up = started + STATE_TIMEOUT_S
+            while time.monotonic() < give_up and (
+                time.monotonic() < deadline - 2.0 or ui_presses < MIN_UI_PRESSES
+            ):
                 if designer.playing and time.monotonic() > started + PLAYING_S:
                     pages[1].get_by_role("button", name="Pause", exact=True).click()
                     wait_until(lambda: not designer.playing, what="playback to pause")
@@ -283,7 +301,7 @@ def test_soak_two_browsers_and_an_api_client(chromium, monkeypatch, capfd):
                     ui_presses += 1
                 turn += 1
                 time.sleep(max(0.0, min(BROWSER_EVERY_S, deadline - 2.0 - time.monotonic())))
-            client.join(SOAK_S)
+            client.join(STATE_TIMEOUT_S)
             assert not client.is_alive(), "the API client did not finish"
             elapsed = time.monotonic() - started
 
@@ -341,8 +359,8 @@ def test_soak_two_browsers_and_an_api_client(chromium, monkeypatch, capfd):
     )
     with capfd.disabled():
         print(f"\n{summary}")
-    assert tally.streams_started >= 5 and tally.streams_stopped >= 3
-    assert tally.gait_changes >= 12 and ui_presses >= 2  # browsers crawl on a loaded machine
+    assert _api_did_its_share(tally), tally
+    assert ui_presses >= MIN_UI_PRESSES
 
 
 def test_the_stray_frame_check_catches_what_it_must():

@@ -10,6 +10,7 @@ import numpy as np
 
 from app.runtime.session import Session
 from app.ui.designer import Designer
+from tests.support import view_3d
 from tests.support.waiting import PAGE_TIMEOUT_MS
 from tests.support.waiting import (
     STATE_TIMEOUT_S as STATE_TIMEOUT_S,  # tests import the waits from here
@@ -62,9 +63,12 @@ def open_page(browser, designer: Designer, width: int = 900, height: int = 640):
 
 
 def open_designer(browser, designer: Designer, width: int = 900, height: int = 640):
-    """The designer's page once its Design tab's controls are shown."""
+    """The designer's page once its Design tab's controls are shown (and, where the test does
+    not look at it, its 3D view moved out of view: tests/support/view_3d.py)."""
     page = open_page(browser, designer, width, height)
     page.get_by_text("Stride (cm)", exact=True).wait_for()
+    if view_3d.moves_away(page):
+        view_3d.assert_out_of_view(page)
     return page
 
 

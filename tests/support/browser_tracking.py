@@ -9,20 +9,25 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from tests.support import view_3d
 from tests.support.waiting import PAGE_TIMEOUT_MS
 
 
 class ClosingBrowser:
     """The worker's shared Chromium as one test sees it: each page gets a fresh context, and
-    every context the test opened is closed when it ends, passed or failed."""
+    every context the test opened is closed when it ends, passed or failed. Its pages draw no
+    3D view unless ``draw_3d_view`` (tests/support/view_3d.py)."""
 
-    def __init__(self, browser) -> None:
+    def __init__(self, browser, draw_3d_view: bool = False) -> None:
         self.browser = browser
+        self.draw_3d_view = draw_3d_view
         self.opened: list = []
 
     def new_context(self, **options):
         context = self.browser.new_context(**options)
         context.set_default_timeout(PAGE_TIMEOUT_MS)
+        if not self.draw_3d_view:
+            context.add_init_script(view_3d.INIT_SCRIPT)
         self.opened.append(context)
         return context
 
